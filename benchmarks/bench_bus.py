@@ -74,7 +74,7 @@ class EmulatorProcess:
     """`run_emulator` in a child process; ``port`` is its pseudo-terminal."""
 
     def __init__(self, baud: int, wire_timing: bool):
-        code = ("from quatgimbal.dynamixel import run_emulator; "
+        code = ("from quatgimbal.emulator import run_emulator; "
                 f"run_emulator({list(IDS)}, 'XM430-W350', baud={baud}, wire_timing={wire_timing}, "
                 "print_fn=lambda s: print(s, flush=True))")
         env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
@@ -189,11 +189,11 @@ def measure(baud: int, fast: bool, wire_timing: bool, cfg) -> tuple[dict, dict, 
 
 def emulator_processing_s(fast: bool) -> float:
     """Median time the emulator's Python takes to handle one loop's two packets (no I/O)."""
-    from quatgimbal.dynamixel import EmulatedServo
-    from quatgimbal.dynamixel.emulator import DynamixelBus
+    from quatgimbal.emulator import EmulatedServo
+    from quatgimbal.emulator.server import EmulatedBus
     from quatgimbal.dynamixel.protocol import Instruction, build_instruction
 
-    bus = DynamixelBus([EmulatedServo("XM430-W350", i, baud=1_000_000, now=time.monotonic()) for i in IDS])
+    bus = EmulatedBus([EmulatedServo("XM430-W350", i, baud=1_000_000, now=time.monotonic()) for i in IDS])
     write = build_instruction(0xFE, Instruction.SYNC_WRITE, bytes([GOAL_POSITION, 0, 4, 0]) + b"".join(
         bytes([i]) + (2048).to_bytes(4, "little") for i in IDS))
     inst = Instruction.FAST_SYNC_READ if fast else Instruction.SYNC_READ

@@ -144,10 +144,11 @@ def bench_replay_in_simulator():
     (median of 7) against the log's duration, end to end through the CLI and by stage,
     side by side with the bare simulator stepping the same time (the floor). Returns a
     Markdown table, or None when the log is absent."""
-    from quatgimbal import config, replay, stabilize
+    from quatgimbal import config
+    from quatgimbal.control import replay, stabilize
     from quatgimbal.kinematics import Chain
-    from quatgimbal.loop import run
-    from quatgimbal.plot import plot_run
+    from quatgimbal.control.loop import run
+    from quatgimbal.cli.plot import plot_run
     from quatgimbal.sim.backend import SimGimbal
 
     path = LOGS / "px4_cubeorange_small.ulg"

@@ -160,7 +160,7 @@ def _factory_gains(cfg):
 
 
 def _closed_loop(cfg, chain, joint_traj, rate: float, lead: int, out: Path):
-    from quatgimbal.loop import run
+    from quatgimbal.control.loop import run
 
     walls, result = [], None
     for _ in range(3):
@@ -191,7 +191,8 @@ def bench_closed_loop_demo():
     import tempfile
 
     from quatgimbal.kinematics import Chain
-    from quatgimbal.trajectory import joint_trajectory, load_trajectory
+    from quatgimbal.trajectory import joint_trajectory
+    from quatgimbal.config import load_trajectory
 
     root = Path(__file__).resolve().parents[1]
     cfg = config.load(root / "configs/sim-3axis.toml")

@@ -28,7 +28,8 @@ from scipy.spatial.transform import Rotation, RotationSpline, Slerp  # noqa: E40
 from quatgimbal import config  # noqa: E402
 from quatgimbal import quaternion as Q  # noqa: E402
 from quatgimbal.kinematics import Chain  # noqa: E402
-from quatgimbal.trajectory import Move, Waypoints, joint_trajectory, linear, load_trajectory, scurve  # noqa: E402
+from quatgimbal.trajectory import Move, Waypoints, joint_trajectory, linear, scurve  # noqa: E402
+from quatgimbal.config import load_trajectory  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 1_000_000

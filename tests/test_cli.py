@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from quatgimbal.cli import build_parser, main
-from quatgimbal.plot import read_run
+from quatgimbal.cli.plot import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 

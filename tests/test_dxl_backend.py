@@ -20,11 +20,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quatgimbal import config
-from quatgimbal.dynamixel import EmulatedServo, Emulator
-from quatgimbal.dynamixel import units
+from quatgimbal.emulator import EmulatedServo, Emulator
+from quatgimbal.servo import units
 from quatgimbal.dynamixel.backend import DynamixelGimbal
 from quatgimbal.errors import BackendError, ReachabilityError
-from quatgimbal.gimbal import open_gimbal
+from quatgimbal.backends import open_gimbal
 
 TEST_LATENCY_TIMER_MS = 50
 TEST_WATCHDOG_MS = 1000

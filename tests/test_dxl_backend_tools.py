@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from quatgimbal.dynamixel import EmulatedServo, Emulator
+from quatgimbal.emulator import EmulatedServo, Emulator
 from quatgimbal.dynamixel.backend import DynamixelGimbal
 from quatgimbal.dynamixel.tools import (
     FoundServo,

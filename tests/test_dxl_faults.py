@@ -222,7 +222,7 @@ def test_fault_during_a_loop_run_is_recorded_and_the_policy_applied(tmp_path):
 
     from quatgimbal import trajectory as tr
     from quatgimbal.kinematics import Chain
-    from quatgimbal.loop import run
+    from quatgimbal.control.loop import run
 
     cfg = dxl_config(XM430, safety={"on_fault": "torque_off"})
     chain = Chain.from_config(cfg)

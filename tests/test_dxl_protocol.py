@@ -14,7 +14,7 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quatgimbal.dynamixel import DynamixelBus, EmulatedServo, ManualClock
+from quatgimbal.emulator import EmulatedBus, EmulatedServo, ManualClock
 from quatgimbal.dynamixel.protocol import (
     CorruptPacket,
     InstructionPacket,
@@ -153,12 +153,12 @@ def test_parser_abandons_a_stalled_partial_packet():
 # -- conformance: exact reply bytes from the bus dispatcher -------------------------------
 
 
-def emanual_bus(positions=(166, 2079), **servo_kwargs) -> DynamixelBus:
+def emanual_bus(positions=(166, 2079), **servo_kwargs) -> EmulatedBus:
     clock = ManualClock(0.0)
     servos = [EmulatedServo("XM430-W350", i + 1, model_number=1030, firmware_version=38,
                             initial_position_ticks=pos, now=0.0, **servo_kwargs)
               for i, pos in enumerate(positions)]
-    return DynamixelBus(servos, clock=clock)
+    return EmulatedBus(servos, clock=clock)
 
 
 CONFORMANCE = [
@@ -214,7 +214,7 @@ def test_bulk_read_vector_voltage_and_temperature():
     clock = ManualClock(0.0)
     servos = [EmulatedServo("XM430-W350", 1, input_voltage_v=11.9, now=0.0),
               EmulatedServo("XM430-W350", 2, temperature_c=36, now=0.0)]
-    bus = DynamixelBus(servos, clock=clock)
+    bus = EmulatedBus(servos, clock=clock)
     reply = bus.process(h("FF FF FD 00 FE 0D 00 92 01 90 00 02 00 02 92 00 01 00 1A 05"), now=0.0)
     assert reply == h("FF FF FD 00 01 06 00 55 00 77 00 C3 69 FF FF FD 00 02 05 00 55 00 24 8B A9")
 
@@ -222,7 +222,7 @@ def test_bulk_read_vector_voltage_and_temperature():
 def test_fast_sync_read_packet_layout():
     servos = [EmulatedServo("XM430-W350", 1, initial_position_ticks=166, now=0.0),
               EmulatedServo("XM430-W350", 2, initial_position_ticks=2079, now=0.0)]
-    bus = DynamixelBus(servos, clock=ManualClock(0.0))
+    bus = EmulatedBus(servos, clock=ManualClock(0.0))
     request = build_instruction(0xFE, 0x8A, h("84 00 04 00 01 02"))
     reply = bus.process(request, now=0.0)
     # FF FF FD 00 FE LEN=0x11 55 | ERR ID1 data CRC1 | ERR ID2 data CRC(packet)
@@ -236,7 +236,7 @@ def test_fast_sync_read_packet_layout():
 
 def test_fast_sync_read_needs_firmware_45():
     servos = [EmulatedServo("XM430-W350", 1, firmware_version=38, now=0.0)]
-    bus = DynamixelBus(servos, clock=ManualClock(0.0))
+    bus = EmulatedBus(servos, clock=ManualClock(0.0))
     assert bus.process(build_instruction(0xFE, 0x8A, h("84 00 04 00 01")), now=0.0) == b""
 
 

@@ -18,15 +18,15 @@ from dynamixel_sdk import (
     port_handler,
 )
 
-from quatgimbal.dynamixel import (
-    DynamixelBus,
+from quatgimbal.dynamixel import model_spec
+from quatgimbal.emulator import (
+    EmulatedBus,
     EmulatedServo,
     Emulator,
     EmulatorProcess,
     FaultOptions,
     IdealProfilePlant,
     ManualClock,
-    model_spec,
     parse_fault_spec,
 )
 from quatgimbal.dynamixel.protocol import build_instruction, parse_status_stream
@@ -205,7 +205,7 @@ def test_thread_emulator_serves_the_sdk_in_the_same_process(tmp_path):
 
 def test_watchdog_on_a_manual_clock():
     clock = ManualClock(0.0)
-    bus = DynamixelBus([EmulatedServo("XM430-W350", 1, now=0.0)], clock=clock)
+    bus = EmulatedBus([EmulatedServo("XM430-W350", 1, now=0.0)], clock=clock)
 
     def send(instruction: int, params: bytes = b"") -> int:
         (status,) = parse_status_stream(bus.process(build_instruction(1, instruction, params)))
@@ -226,7 +226,7 @@ def test_time_based_profile_reaches_the_goal_at_the_set_time():
     clock = ManualClock(0.0)
     exact = IdealProfilePlant(model_spec("XM430-W350"), 2048.0, 0.0, lag_time_constant_s=0.0)
     servo = EmulatedServo("XM430-W350", 1, now=0.0, plant=exact)
-    bus = DynamixelBus([servo], clock=clock)
+    bus = EmulatedBus([servo], clock=clock)
     for address, value, size in ((10, 4, 1), (ADDR_TORQUE, 1, 1), (112, 500, 4), (108, 100, 4), (116, 3048, 4)):
         bus.process(build_instruction(1, 0x03, bytes((address, 0)) + value.to_bytes(size, "little")))
     halfway = servo.read_value("Position Trajectory", 0.25)

@@ -11,7 +11,7 @@ from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler, port_handler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quatgimbal.dynamixel import DynamixelBus, EmulatedServo, EmulatorProcess, ManualClock
+from quatgimbal.emulator import EmulatedBus, EmulatedServo, EmulatorProcess, ManualClock
 from quatgimbal.dynamixel.protocol import (
     BROADCAST_ID,
     InstructionPacket,
@@ -75,7 +75,7 @@ def test_bus_survives_thousands_of_random_chunks(seed):
     rng = random.Random(seed)
     clock = ManualClock(0.0)
     servos = [EmulatedServo("XM430-W350", 1, now=0.0), EmulatedServo("XL330-M288", 2, now=0.0)]
-    bus = DynamixelBus(servos, clock=clock)
+    bus = EmulatedBus(servos, clock=clock)
     replies_seen = 0
     for _ in range(4000):
         chunk = random_chunk(rng)

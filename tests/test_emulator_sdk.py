@@ -25,7 +25,8 @@ from dynamixel_sdk import (
     port_handler,
 )
 
-from quatgimbal.dynamixel import MODEL_NAMES, EmulatorProcess, model_spec
+from quatgimbal.dynamixel import MODEL_NAMES, model_spec
+from quatgimbal.emulator import EmulatorProcess
 
 ADDR_TORQUE, ADDR_LED, ADDR_SRL, ADDR_HES = 64, 65, 68, 70
 ADDR_GOAL, ADDR_PRESENT, ADDR_MOVING = 116, 132, 122

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from quatgimbal.cli import main
-from quatgimbal.plot import read_run
+from quatgimbal.cli.plot import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TICK_DEG = 360 / 4096

@@ -7,7 +7,7 @@ broadcasting paths and the error paths that detect bad rows inside a kernel are 
 import numpy as np
 import pytest
 
-from quatgimbal import _quat_batch
+from quatgimbal.quaternion import _batch as _quat_batch
 from quatgimbal import quaternion as Q
 
 N = 2 * _quat_batch.CHUNK + 123

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from quatgimbal.errors import LogFormatError
-from quatgimbal.loop import approach_plan
-from quatgimbal.plot import read_run
-from quatgimbal.record import RunRecord, columns
+from quatgimbal.control.loop import approach_plan
+from quatgimbal.cli.plot import read_run
+from quatgimbal.control.record import RunRecord, columns
 
 
 def test_columns_follow_the_documented_order():

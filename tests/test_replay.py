@@ -20,7 +20,7 @@ import pytest
 from quatgimbal import quaternion as quat
 from quatgimbal.cli import main
 from quatgimbal.logs import read_log, to_gimbal_base
-from quatgimbal.plot import read_run
+from quatgimbal.cli.plot import read_run
 from shared_logs import LOGS, real
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -362,7 +362,7 @@ def test_option_errors(capsys, tmp_path):
 def test_replay_on_dynamixel_servos_through_the_same_loop(capsys, tmp_path):
     """The dxl config and --port: the emulator answers as three XM430 on a pseudo-terminal."""
     from quatgimbal import config
-    from quatgimbal.dynamixel import EmulatedServo, Emulator
+    from quatgimbal.emulator import EmulatedServo, Emulator
 
     text = (ROOT / "configs" / "dxl-3axis-xm430.toml").read_text()
     # the emulator is a thread competing with the SDK for the GIL on a loaded machine:

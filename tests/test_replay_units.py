@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quatgimbal import config, quaternion as quat, replay
+from quatgimbal import config, quaternion as quat
+
+from quatgimbal.control import replay
 from quatgimbal.errors import ReachabilityError
 from quatgimbal.kinematics import Chain
 from quatgimbal.logs import OrientationLog

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quatgimbal.servo_model import (
+from quatgimbal.servo import (
     ACCELERATION_UNIT, RAD_PER_TICK, SERVO_SPECS, TICKS_PER_RAD, VELOCITY_UNIT, ServoModel,
     ServoSettings, feedforward_1st_for_back_emf, p_gain_for_kp, plan_profile, profile_limits,
     quantize_present, servo_gains, to_goal_ticks)

@@ -10,9 +10,10 @@ import pytest
 from quatgimbal import config
 from quatgimbal import quaternion as quat
 from quatgimbal.errors import BackendError, ReachabilityError
-from quatgimbal.gimbal import Gimbal, open_gimbal
+from quatgimbal.backends import open_gimbal
+from quatgimbal.gimbal import Gimbal
 from quatgimbal.kinematics import Chain
-from quatgimbal.servo_model import RAD_PER_TICK
+from quatgimbal.servo import RAD_PER_TICK
 from quatgimbal.sim.backend import SimGimbal
 
 CONFIGS = Path(__file__).parents[1] / "configs"
@@ -232,7 +233,7 @@ def test_position_actuator_mapping_agrees_with_the_firmware_pid_plant(p_gain):
     and ServoModel's own plant (PID on the quantized position, sampled at 1 kHz)."""
     import mujoco
 
-    from quatgimbal.servo_model import ServoModel, TICKS_PER_RAD
+    from quatgimbal.servo import ServoModel, TICKS_PER_RAD
 
     cfg = config.load(THREE_AXIS)
     data = copy.deepcopy(cfg.source)

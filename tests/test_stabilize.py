@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 from quatgimbal import quaternion as quat
 from quatgimbal.cli import main
 from quatgimbal.logs import read_log, to_gimbal_base
-from quatgimbal.plot import read_run
-from quatgimbal.stabilize import Desired, attenuation_db, deviation_deg, heading
+from quatgimbal.cli.plot import read_run
+from quatgimbal.control.stabilize import Desired, attenuation_db, deviation_deg, heading
 
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT.parent / "shared" / "data" / "logs"

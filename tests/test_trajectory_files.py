@@ -11,7 +11,8 @@ from quatgimbal import config
 from quatgimbal import quaternion as Q
 from quatgimbal.errors import ConfigError
 from quatgimbal.kinematics import Chain
-from quatgimbal.trajectory import Move, Sequence, Waypoints, load_trajectory
+from quatgimbal.trajectory import Move, Sequence, Waypoints
+from quatgimbal.config import load_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "configs/trajectories").glob("*.toml"))

@@ -11,7 +11,8 @@ from quatgimbal import config
 from quatgimbal import quaternion as Q
 from quatgimbal.errors import ReachabilityError
 from quatgimbal.kinematics import Chain
-from quatgimbal.trajectory import JointTrajectory, Move, Waypoints, joint_trajectory, load_trajectory, min_jerk
+from quatgimbal.trajectory import JointTrajectory, Move, Waypoints, joint_trajectory, min_jerk
+from quatgimbal.config import load_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 DEG = math.pi / 180.0

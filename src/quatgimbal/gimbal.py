@@ -1,4 +1,4 @@
-"""The one interface both backends implement, and the factory that opens one from a config.
+"""The one interface both backends implement (the factory is :mod:`quatgimbal.backends`).
 
 A backend owns the clock: ``now()`` is the gimbal's time in seconds (wall time on real
 servos, simulated time in MuJoCo) and ``wait_until(t)`` blocks until then (in simulation it
@@ -12,14 +12,9 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from .errors import ConfigError
-
-if TYPE_CHECKING:
-    from .config import GimbalConfig
+from .errors import BackendError
 
 
 @dataclass(frozen=True)
@@ -43,11 +38,31 @@ class JointState:
     extra: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class BaseImu:
+    """The base's IMU at time ``t`` (s): orientation ``q`` (x, y, z, w, base in world),
+    ``gyro`` (rad/s, base frame) and ``accel`` (m/s², specific force, base frame)."""
+
+    t: float
+    q: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+
+
 class Gimbal(ABC):
-    """A gimbal the control loop can drive: simulated or real, the loop cannot tell."""
+    """A gimbal the control loop can drive: simulated or real, the loop cannot tell.
+
+    Every method a caller uses is declared here. Capabilities that only some backends have
+    come with a default that says so: ``has_truth`` (the simulator knows the payload's true
+    orientation), ``base_imu()`` (None: no base attitude is known), ``set_base_orientation``
+    (only a simulated base can be moved), ``hold_healthy()`` (after a fault: hold what still
+    works; by default everything holds).
+    """
 
     joint_names: tuple[str, ...]
     limits: np.ndarray  # shape (n, 2): min, max in rad
+    #: True when ``read().truth_q`` carries the payload's true orientation (simulator)
+    has_truth: bool = False
 
     @abstractmethod
     def read(self) -> JointState:
@@ -83,21 +98,19 @@ class Gimbal(ABC):
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def base_imu(self) -> BaseImu | None:
+        """The base attitude and rates where the backend knows them (the simulator's base
+        IMU); None on bare servos, which know only their joints."""
+        return None
 
-def open_gimbal(cfg: "GimbalConfig", **options) -> Gimbal:
-    """Open the backend that ``cfg.backend.kind`` names ("sim" or "dynamixel").
+    def set_base_orientation(self, q, omega=None) -> None:
+        """Move the base (vehicle) to ``q`` (x, y, z, w, base in world) turning at ``omega``
+        (rad/s, base frame). Only a simulated base can be moved."""
+        raise BackendError(f"{type(self).__name__}: this backend cannot move its base; base motion needs the "
+                           f"simulator (a config with backend.kind = 'sim')")
 
-    There is no fallback: a Dynamixel config whose port cannot be opened raises, it never
-    quietly becomes a simulation. ``options`` go to the backend (e.g. ``port=`` to
-    override the config's serial port, ``realtime=`` for a paced simulation).
-    """
-    kind = cfg.backend.kind
-    if kind == "sim":
-        from .sim.backend import SimGimbal
-
-        return SimGimbal(cfg, **options)
-    if kind == "dynamixel":
-        from .dynamixel.backend import DynamixelGimbal
-
-        return DynamixelGimbal(cfg, **options)
-    raise ConfigError(f"{cfg.path}: backend.kind: expected 'sim' or 'dynamixel', got {kind!r}")
+    def hold_healthy(self) -> list[str]:
+        """After a fault: keep the servos that still work holding, release the faulted ones.
+        Returns the joints that hold. A backend that cannot tell them apart holds all."""
+        self.command(self.read().positions)
+        return list(self.joint_names)

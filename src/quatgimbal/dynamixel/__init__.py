@@ -1,34 +1,15 @@
-"""Dynamixel Protocol 2.0 emulator: byte-exact servos on a pseudo-terminal.
+"""The host side of Dynamixel Protocol 2.0: what runs on the computer that drives the servos.
 
-``Emulator(ids=[1, 2], model="XM430-W350")`` opens a pty whose ``port_path`` the real
-``dynamixel_sdk`` (or any Protocol 2.0 program) opens like a USB adapter. See
-:mod:`.emulator` for the bus and transport, :mod:`.emulated_servo` for one servo's control
-table and instruction semantics, :mod:`.control_table` for the per-model tables and
-:mod:`.protocol` for packets, CRC and stuffing.
+* :mod:`.protocol` — packets, CRC and byte stuffing (shared with the emulator);
+* :mod:`.control_table` — the one home of register addresses, model names and tables;
+* :mod:`.bus` — :class:`~.bus.Bus`, transactions on the real ``dynamixel_sdk`` with retries;
+* :mod:`.backend` — :class:`~.backend.DynamixelGimbal`, the ``Gimbal`` interface on servos;
+* :mod:`.tools` — scan, reboot and calibration reads.
 
-Importing this package does not import ``dynamixel_sdk``: the emulator is the other end.
+The servo side (the emulator) is :mod:`quatgimbal.emulator`; nothing here imports it.
+Importing this package imports neither ``dynamixel_sdk`` nor any pty code.
 """
 
-from .control_table import MODEL_NAMES, ModelSpec, model_spec
-from .emulated_servo import EmulatedServo
-from .emulator import DynamixelBus, Emulator, FaultOptions, ManualClock, parse_fault_spec, run_emulator
-from .emulator_process import EmulatorProcess
-from .plant import IdealProfilePlant, Plant, PlantState, ServoModelPlant
+from .control_table import KNOWN_MODELS, MODEL_NAMES, MODEL_NUMBERS, ModelSpec, model_name, model_spec
 
-__all__ = [
-    "MODEL_NAMES",
-    "DynamixelBus",
-    "EmulatedServo",
-    "Emulator",
-    "EmulatorProcess",
-    "FaultOptions",
-    "IdealProfilePlant",
-    "ManualClock",
-    "ModelSpec",
-    "Plant",
-    "PlantState",
-    "ServoModelPlant",
-    "model_spec",
-    "parse_fault_spec",
-    "run_emulator",
-]
+__all__ = ["KNOWN_MODELS", "MODEL_NAMES", "MODEL_NUMBERS", "ModelSpec", "model_name", "model_spec"]

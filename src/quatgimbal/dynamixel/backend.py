@@ -41,38 +41,27 @@ import numpy as np
 
 from ..errors import BackendError, ReachabilityError, ServoFault, ServoTimeout
 from ..gimbal import Gimbal, JointState
-from . import units
-from .bus import MODEL_NAMES, MODEL_NUMBERS, Bus, BusStats, hardware_error_names
+from ..servo import units
+from .bus import Bus, BusStats, hardware_error_names
+from .control_table import (BUS_WATCHDOG, DRIVE_MODE, FEEDFORWARD_GAINS, FIRMWARE_VERSION, GOAL_POSITION,
+                            HARDWARE_ERROR_STATUS, HOMING_OFFSET, KNOWN_MODELS, MAX_POSITION_LIMIT, MIN_POSITION_LIMIT,
+                            MODEL_NUMBERS, OPERATING_MODE, POSITION_GAINS, POSITION_MODE, PRESENT_CURRENT,
+                            PRESENT_POSITION, PRESENT_TEMPERATURE, PRESENT_VELOCITY, PROFILE, RETURN_DELAY_TIME,
+                            MODEL_NAMES, STATUS_RETURN_LEVEL, TORQUE_ENABLE, model_spec)
 
 if TYPE_CHECKING:
     from ..config import GimbalConfig, JointConfig
 
-# Control-table addresses (X series, Protocol 2.0).
-FIRMWARE_VERSION = 6
-RETURN_DELAY_TIME = 9
-DRIVE_MODE = 10
-OPERATING_MODE = 11
-HOMING_OFFSET = 20
-MAX_POSITION_LIMIT = 48  # followed by Min Position Limit at 52
-MIN_POSITION_LIMIT = 52
-TORQUE_ENABLE = 64
-STATUS_RETURN_LEVEL = 68
-HARDWARE_ERROR_STATUS = 70
-POSITION_GAINS = 80  # D, I, P (2 bytes each)
-FEEDFORWARD_GAINS = 88  # 2nd, 1st (2 bytes each)
-BUS_WATCHDOG = 98
-PROFILE = 108  # Profile Acceleration, Profile Velocity (4 bytes each)
-GOAL_POSITION = 116
 
 #: One read at open: Firmware Version (6) .. Hardware Error Status (70).
 CONFIG_BLOCK = (FIRMWARE_VERSION, HARDWARE_ERROR_STATUS + 1 - FIRMWARE_VERSION)
 
-POSITION_MODE = 3
 WATCHDOG_UNIT_MS = 20
 WATCHDOG_EXPIRED = -1
 
 #: The feedback block: (address, size) of each item, in Indirect Data order.
-FEEDBACK_ITEMS = ((126, 2), (128, 4), (132, 4), (146, 1), (HARDWARE_ERROR_STATUS, 1), (BUS_WATCHDOG, 1))
+FEEDBACK_ITEMS = ((PRESENT_CURRENT, 2), (PRESENT_VELOCITY, 4), (PRESENT_POSITION, 4), (PRESENT_TEMPERATURE, 1),
+                  (HARDWARE_ERROR_STATUS, 1), (BUS_WATCHDOG, 1))
 FEEDBACK_SIZE = sum(size for _, size in FEEDBACK_ITEMS)
 _EFFORT, _VELOCITY, _POSITION, _TEMPERATURE, _HW_ERROR, _WATCHDOG = (
     sum(size for _, size in FEEDBACK_ITEMS[:k]) for k in range(len(FEEDBACK_ITEMS)))
@@ -92,11 +81,16 @@ class ModelFacts:
     effort_kind: str  # "current_A" or "load_fraction"
 
 
-MODELS = {
-    "XM430-W350": ModelFacts(168, 224, 0.00269, "current_A"),
-    "XL430-W250": ModelFacts(168, 224, 0.001, "load_fraction"),
-    "XL330-M288": ModelFacts(168, 208, 0.001, "current_A"),
-}
+def _model_facts(name: str) -> ModelFacts:
+    """The backend's facts of a model, from its control table (:mod:`.control_table`)."""
+    spec = model_spec(name)
+    block = spec.indirect_blocks[0]
+    if spec.current_unit_a is not None:
+        return ModelFacts(block.address_start, block.data_start, spec.current_unit_a, "current_A")
+    return ModelFacts(block.address_start, block.data_start, 0.001, "load_fraction")  # Present Load, 0.1 %
+
+
+MODELS = {name: _model_facts(name) for name in MODEL_NAMES}
 
 
 @dataclass(frozen=True)
@@ -184,7 +178,7 @@ class DynamixelGimbal(Gimbal):
         number = bus.ping(servo.id)
         expected = MODEL_NUMBERS[servo.model]
         if number != expected:
-            found = MODEL_NAMES.get(number, "an unknown model")
+            found = KNOWN_MODELS.get(number, "an unknown model")
             raise BackendError(
                 f"{servo.label}: the config ({self.cfg.path}, joints[{servo.index}].servo.model) expects "
                 f"{servo.model} (model number {expected}), but the servo {bus.where()} is {found} (model number "

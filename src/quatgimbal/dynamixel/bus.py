@@ -33,7 +33,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..errors import BackendError, ServoTimeout
-from .units import from_le, le_bytes
+from ..servo.units import from_le, le_bytes
+from .control_table import HARDWARE_ERROR_STATUS, KNOWN_MODELS, MODEL_NUMBERS, model_name  # noqa: F401 (re-exported)
 
 # Protocol 2.0 status-packet offsets (the SDK's) and ERR-byte meaning.
 _ID, _LEN_L, _LEN_H, _INST, _ERR = 4, 5, 6, 7, 8
@@ -51,24 +52,10 @@ _ERR_CRC = 3
 _FAILURE_TEXT = {"crc": "replies with a bad CRC", "length": "truncated replies (length errors)",
                  "instruction crc": "the servo received corrupted instructions (CRC error)"}
 
-#: Model numbers of common Protocol 2.0 servos (e-manual control tables), for messages and scans.
-MODEL_NAMES = {
-    1000: "XH430-W210", 1010: "XH430-W350", 1020: "XM430-W350", 1030: "XM430-W210",
-    1060: "XL430-W250", 1070: "XC430-W150", 1080: "XC430-W240", 1090: "2XL430-W250",
-    1120: "XM540-W270", 1130: "XM540-W150", 1190: "XL330-M077", 1200: "XL330-M288",
-}
-MODEL_NUMBERS = {name: number for number, name in MODEL_NAMES.items()}
-
 #: Hardware Error Status (70) bits -> the short names used in messages and JointState.status.
 HARDWARE_ERRORS = ((0x01, "input voltage"), (0x04, "overheating"), (0x08, "motor encoder"),
                    (0x10, "electrical shock"), (0x20, "overload"))
 
-HARDWARE_ERROR_STATUS = 70  # address
-
-
-def model_name(number: int) -> str:
-    """The model name of a model number, or "model N" if unknown."""
-    return MODEL_NAMES.get(number, f"model {number}")
 
 
 def hardware_error_names(status: int) -> list[str]:

@@ -1,4 +1,4 @@
-"""Control tables of the emulated X-series servos, as data.
+"""Control tables of the X-series servos, as data: the one home of register addresses and model names.
 
 Addresses, sizes, access, initial values and ranges are the ROBOTIS e-manual's control
 tables for XM430-W350, XL430-W250 and XL330-M288 (Protocol 2.0 firmware). An item's
@@ -21,15 +21,56 @@ from dataclasses import dataclass
 from functools import cached_property
 
 from ..errors import ConfigError
-from ..servo_model import ACCELERATION_UNIT, PWM_FULL_SCALE, SERVO_SPECS
-from ..servo_model import TICKS_PER_TURN as TICKS_PER_REV
+from ..servo import ACCELERATION_UNIT, PWM_FULL_SCALE, SERVO_SPECS
+from ..servo import TICKS_PER_TURN as TICKS_PER_REV
 #: Present/Goal Velocity unit: 0.229 rev/min in rad/s.
-from ..servo_model import VELOCITY_UNIT as VELOCITY_UNIT_RAD_S
+from ..servo import VELOCITY_UNIT as VELOCITY_UNIT_RAD_S
 
 EEPROM = "EEPROM"
 RAM = "RAM"
 READ = "R"
 READ_WRITE = "RW"
+
+#: Register addresses (X series, Protocol 2.0), for the host side; the emulator reads the
+#: whole tables below. Where items are read or written as a block, the first item's
+#: address names the block (the comment says what follows).
+MODEL_NUMBER = 0
+FIRMWARE_VERSION = 6
+ID = 7
+BAUD_RATE = 8
+RETURN_DELAY_TIME = 9
+DRIVE_MODE = 10
+OPERATING_MODE = 11
+HOMING_OFFSET = 20
+MAX_POSITION_LIMIT = 48  # followed by Min Position Limit at 52
+MIN_POSITION_LIMIT = 52
+TORQUE_ENABLE = 64
+STATUS_RETURN_LEVEL = 68
+HARDWARE_ERROR_STATUS = 70
+POSITION_GAINS = 80  # Position D, I, P Gain (2 bytes each)
+FEEDFORWARD_GAINS = 88  # Feedforward 2nd, 1st Gain (2 bytes each)
+BUS_WATCHDOG = 98
+PROFILE = 108  # Profile Acceleration, Profile Velocity (4 bytes each)
+GOAL_POSITION = 116
+PRESENT_CURRENT = 126  # Present Load on the XL430
+PRESENT_VELOCITY = 128
+PRESENT_POSITION = 132
+PRESENT_TEMPERATURE = 146
+
+#: Model numbers of common Protocol 2.0 servos (e-manual control tables), for messages and
+#: scans. ``MODEL_NAMES`` (below) are the models with a full control table here.
+KNOWN_MODELS = {
+    1000: "XH430-W210", 1010: "XH430-W350", 1020: "XM430-W350", 1030: "XM430-W210",
+    1060: "XL430-W250", 1070: "XC430-W150", 1080: "XC430-W240", 1090: "2XL430-W250",
+    1120: "XM540-W270", 1130: "XM540-W150", 1190: "XL330-M077", 1200: "XL330-M288",
+}
+MODEL_NUMBERS = {name: number for number, name in KNOWN_MODELS.items()}
+
+
+def model_name(number: int) -> str:
+    """The model name of a model number, or "model N" if unknown."""
+    return KNOWN_MODELS.get(number, f"model {number}")
+
 
 #: Baud Rate (8) codes of the X series; XL330 stops at 6.
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
@@ -122,7 +163,7 @@ class ModelSpec:
     stall_current_a: float
     ambient_temperature_c: int = 30
 
-    # Datasheet figures: one table for the whole project, quatgimbal.servo_model.SERVO_SPECS.
+    # Datasheet figures: one table for the whole project, quatgimbal.servo.SERVO_SPECS.
     @property
     def stall_torque_nm(self) -> float:
         return SERVO_SPECS[self.name].stall_torque

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from ..errors import BackendError, ServoTimeout
-from .bus import HARDWARE_ERROR_STATUS, Bus, hardware_error_names, model_name
+from .bus import Bus, hardware_error_names
+from .control_table import HARDWARE_ERROR_STATUS, PRESENT_POSITION, TORQUE_ENABLE, model_name
 
 if TYPE_CHECKING:
     from ..config import GimbalConfig
@@ -26,8 +27,6 @@ if TYPE_CHECKING:
 #: Baud rates :func:`scan` tries by default, most likely first (dynamixel-sdk's
 #: PortHandler cannot open 4.5 Mbps).
 SCAN_BAUDS = (57600, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 115200, 9600)
-PRESENT_POSITION = 132
-TORQUE_ENABLE = 64
 #: How long a rebooted servo may take to answer again.
 REBOOT_TIMEOUT_S = 3.0
 
@@ -187,7 +186,7 @@ def present_ticks(cfg: "GimbalConfig", port: str | None = None, release: bool = 
     With ``release`` the torque is switched off first, so the joints can be turned by
     hand. Put each joint at its 0 rad pose and copy the value into ``zero_offset_ticks``.
     """
-    from .units import from_le
+    from ..servo.units import from_le
 
     bus = _open_config_bus(cfg, port)
     try:

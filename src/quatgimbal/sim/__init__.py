@@ -1,7 +1,7 @@
 """The MuJoCo twin of a gimbal: models under ``sim/``, configured from the gimbal config.
 
 * :mod:`.model`: load an MJCF scene and make it match a ``GimbalConfig`` (axes, limits,
-  servo gains from :mod:`quatgimbal.servo_model`, payload mass and imbalance).
+  servo gains from :mod:`quatgimbal.servo`, payload mass and imbalance).
 * :mod:`.backend`: :class:`~.backend.SimGimbal`, the ``Gimbal`` interface on the model.
 * :mod:`.render`: offscreen frames (payload camera and an outside view) for videos.
 

@@ -1,7 +1,7 @@
 """``SimGimbal``: the ``Gimbal`` interface on the MuJoCo twin.
 
 Each joint is a hinge driven by a ``position`` actuator behind a
-:class:`quatgimbal.servo_model.ServoModel`: a command becomes integer Goal Position ticks,
+:class:`quatgimbal.servo.model.ServoModel`: a command becomes integer Goal Position ticks,
 optionally delayed by the bus latency, then the firmware's profile; every physics step
 (1 kHz by default) the actuator's set point follows the profile with the feedforward
 folded in. Readings are what the servo would report: positions quantized to 4096 ticks a
@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from .. import quaternion as quat
 from ..errors import BackendError, ReachabilityError, SingularityError
-from ..gimbal import Gimbal, JointState
-from ..servo_model import RAD_PER_TICK, TICKS_PER_RAD, VELOCITY_UNIT, ServoModel
+from ..gimbal import BaseImu, Gimbal, JointState
+from ..servo import RAD_PER_TICK, TICKS_PER_RAD, VELOCITY_UNIT, ServoModel
 from .model import GimbalModel, angle_limits, import_mujoco, load_model, xyzw_from_mujoco
 
 # rad: half a tick. read() at a limit can report the tick just beyond it; commanding what
@@ -36,18 +35,6 @@ _LIMIT_TOLERANCE = 0.5 * RAD_PER_TICK
 _REALTIME_CHUNK = 0.005  # s of simulation between wall-clock checks when paced
 _REALTIME_RESYNC = 0.1  # s behind the wall clock after which pacing restarts from now
 _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
-
-
-@dataclass(frozen=True)
-class BaseImu:
-    """The base's IMU at time ``t`` (s): orientation ``q`` (x, y, z, w, base in world),
-    ``gyro`` (rad/s, base frame) and ``accel`` (m/s², specific force, base frame; from the
-    start of the last physics step)."""
-
-    t: float
-    q: np.ndarray
-    gyro: np.ndarray
-    accel: np.ndarray
 
 
 class SimGimbal(Gimbal):

@@ -4,7 +4,7 @@ The config is the one truth; the MJCF holds geometry and placeholders. After loa
 :func:`load_model` writes into the compiled ``MjModel``:
 
 * joint axes (``jnt_axis``) and ranges (``jnt_range``) from ``cfg.joints``;
-* per servo, from :mod:`quatgimbal.servo_model` and ``joints[i].servo``: the ``position``
+* per servo, from :mod:`quatgimbal.servo` and ``joints[i].servo``: the ``position``
   actuator's kp (``gainprm[0]``, ``biasprm[1]``), kv = the D term (``biasprm[2]``) and
   force range (± stall torque · PWM Limit / 885), joint damping (back-EMF K²/R plus
   viscous friction), armature and frictionloss;
@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import ConfigError, MissingDependency
-from ..servo_model import SERVO_SPECS, ServoGains, ServoSettings, ServoSpec, servo_gains
+from ..servo import SERVO_SPECS, ServoGains, ServoSettings, ServoSpec, servo_gains
 
 #: The vehicle hinges, outer to inner (Z-Y-X: yaw, pitch, roll) and their axes.
 BASE_JOINTS = ("base_yaw", "base_pitch", "base_roll")

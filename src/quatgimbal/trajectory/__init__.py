@@ -18,14 +18,15 @@ end orientation is held at rest (ω = α = 0).
 * :class:`SampledOrientation` — piecewise slerp through samples (a log at the control
   rate); :func:`sampled_joint_trajectory` — joint samples played as given (module
   :mod:`.sampled`);
-* :func:`load_trajectory` — TOML trajectory files (``configs/trajectories/``).
+* :func:`parse_trajectory` — trajectory files (``configs/trajectories/``) from their parsed
+  tables; :func:`quatgimbal.config.load_trajectory` reads one.
 
 Importing this package imports numpy only; Ruckig is loaded when an s-curve or a
 retarget is computed.
 """
 
 from .base import Trajectory
-from .files import load_trajectory
+from .files import parse_trajectory
 from .joint import JointTrajectory, SlowRegion, TimeScaling, joint_trajectory
 from .move import Move
 from .retarget import Retarget, retarget
@@ -37,5 +38,5 @@ from .timing import Profile, TimingLaw, linear, min_jerk, scurve, trapezoid
 __all__ = [
     "Trajectory", "Profile", "TimingLaw", "linear", "min_jerk", "trapezoid", "scurve", "Move",
     "Waypoints", "Sequence", "Retarget", "retarget", "JointTrajectory", "TimeScaling", "SlowRegion",
-    "joint_trajectory", "load_trajectory", "SampledOrientation", "sampled_joint_trajectory",
+    "joint_trajectory", "parse_trajectory", "SampledOrientation", "sampled_joint_trajectory",
 ]

@@ -51,14 +51,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import quaternion as quat
-from ..config import Table, one_of, positive, read_toml, unit_vector
+from ..tables import Table, one_of, positive, unit_vector
 from ..errors import ConfigError
 from .move import Move
 from .sequence import Sequence
 from .spline import Waypoints
 from .timing import linear, min_jerk, scurve, trapezoid
 
-__all__ = ["load_trajectory", "parse_trajectory"]
+__all__ = ["parse_trajectory"]
 
 TIMINGS = ("linear", "min_jerk", "trapezoid", "scurve")
 POSE_KEYS = ("euler_deg", "quat_xyzw", "quat_wxyz", "look_at", "look_at_point")
@@ -66,20 +66,15 @@ POSE_KEYS = ("euler_deg", "quat_xyzw", "quat_wxyz", "look_at", "look_at_point")
 _SAME_POSE = 1e-6
 
 
-def load_trajectory(path, chain=None) -> Sequence:
-    """Load a trajectory file; returns a :class:`~.sequence.Sequence` of its segments.
+def parse_trajectory(data: dict, path, chain=None) -> Sequence:
+    """Build a trajectory from a parsed trajectory file's table ``data`` (``path`` names the
+    file in messages; reading it is :func:`quatgimbal.config.load_trajectory`). Returns a
+    :class:`~.sequence.Sequence` of its segments with ``name``, ``description`` and ``path``.
 
     ``chain`` (a ``kinematics.Chain``) resolves look-at poses with its ``point`` (so a
     3-axis gimbal keeps its roll level); without it they turn the +x axis onto the
-    direction. The result has ``name``, ``description`` and ``path`` attributes.
+    direction.
     """
-    path = Path(path)
-    data = read_toml(path, "no such trajectory file (examples are in configs/trajectories/)")
-    return parse_trajectory(data, path, chain)
-
-
-def parse_trajectory(data: dict, path, chain=None) -> Sequence:
-    """Build the trajectory from already-parsed TOML ``data`` (``path`` for messages)."""
     path = Path(path)
     top = Table(path, "", data)
     name = top.get("name", str, path.stem)

@@ -28,7 +28,7 @@ class Sequence(Trajectory):
     rotation. At a joint time the later segment is used.
 
     ``segments``, ``starts`` (s), ``duration``; ``name``, ``description`` and ``path``
-    are set by :func:`~.files.load_trajectory` (empty / None otherwise).
+    are set by :func:`quatgimbal.config.load_trajectory` (empty / None otherwise).
     """
 
     name: str = ""

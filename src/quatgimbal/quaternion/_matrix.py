@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ._quat_check import norm2, place
+from ._check import norm2, place
 
 
 def check_rotation_matrix(m: np.ndarray, name: str, atol: float) -> None:

@@ -45,10 +45,10 @@ import sys
 
 import numpy as np
 
-from . import _quat_batch as _batch
-from . import _quat_euler as _euler
-from . import _quat_matrix as _matrix
-from ._quat_check import (
+from . import _batch
+from . import _euler
+from . import _matrix
+from ._check import (
     F64 as _F64,
     all_finite as _all_finite,
     MIN_NORM2 as _MIN_NORM2,

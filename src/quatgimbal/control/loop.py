@@ -22,8 +22,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import quaternion as quat
-from .errors import QuatgimbalError
+from .. import quaternion as quat
+from ..errors import QuatgimbalError
 from .record import RunRecord
 
 MISSED_FRACTION = 0.5  # a tick that starts later than half a period is a missed deadline
@@ -115,7 +115,7 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
     period = 1.0 / rate_hz
     record = None
     if out is not None:
-        record = RunRecord(Path(out), tuple(chain.names), with_truth=_has_truth(gimbal))
+        record = RunRecord(Path(out), tuple(chain.names), with_truth=gimbal.has_truth)
 
     ticks = missed = 0
     stopped_by = "end"
@@ -175,7 +175,7 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
 
 
 def _joint_trajectory(trajectory, chain, rate_hz: float, start_angles):
-    from .trajectory import JointTrajectory, joint_trajectory
+    from ..trajectory import JointTrajectory, joint_trajectory
 
     if isinstance(trajectory, JointTrajectory):
         return trajectory
@@ -233,16 +233,12 @@ def _stop(gimbal, policy: str, faulted: Exception | None = None) -> None:
     try:
         if policy == "torque_off":
             gimbal.torque(False)
-        elif faulted is not None and hasattr(gimbal, "hold_healthy"):
+        elif faulted is not None:
             gimbal.hold_healthy()
         else:
             gimbal.command(gimbal.read().positions)
     except QuatgimbalError:
         pass
-
-
-def _has_truth(gimbal) -> bool:
-    return getattr(gimbal, "has_truth", False)
 
 
 def _jsonable_report(report) -> dict:
@@ -284,6 +280,6 @@ def run_summary(result: RunResult, config, rate_hz: float, extra: dict | None) -
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
 
     return __version__

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import enum
 
-from .control_table import (
+from ..dynamixel.control_table import (
     BAUD_RATES,
     EEPROM,
     POSITION_MODE,
@@ -41,7 +41,7 @@ from .control_table import (
 )
 from ..errors import ConfigError
 from .plant import IdealProfilePlant, Plant, PlantState, ServoModelPlant
-from .protocol import ALERT_BIT, MAX_LENGTH_FIELD, ErrorNumber, Instruction
+from ..dynamixel.protocol import ALERT_BIT, MAX_LENGTH_FIELD, ErrorNumber, Instruction
 
 __all__ = ["EmulatedServo", "IdealProfilePlant", "Plant", "PlantState", "ServoModelPlant", "StatusLevel"]
 

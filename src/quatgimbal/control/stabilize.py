@@ -52,8 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import quaternion as quat
-from .errors import BackendError, ConfigError, QuatgimbalError, ReachabilityError
+from .. import quaternion as quat
+from ..errors import BackendError, ConfigError, QuatgimbalError, ReachabilityError
 
 #: s: time constant of the heading follow in ``level`` mode (critically damped)
 HEADING_TAU = 0.3
@@ -167,7 +167,7 @@ class BaseRun:
 
 def approach_move(base_path, approach_rate: float):
     """The base's smooth move from rest (identity) to the path's first attitude."""
-    from .trajectory import Move, min_jerk
+    from ..trajectory import Move, min_jerk
 
     q0 = base_path.at(0.0)[0]
     angle = float(quat.angle_between(quat.identity(), q0))
@@ -330,75 +330,9 @@ def attenuation_db(rms_stabilized: float, rms_unstabilized: float) -> float:
     return 20.0 * math.log10(max(rms_stabilized, 1e-12) / rms_unstabilized)
 
 
-def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) -> dict:
-    """The CLI's base mode: the unstabilized run (joints at zero) into ``out/unstabilized``,
-    then the stabilized run into ``out`` (with a video on ``--video``); prints and returns
-    the comparison (also in ``summary.json`` under ``replay.stabilization``)."""
-    from .kinematics import Chain
-    from .progress import ProgressBar
-    from .sim.backend import SimGimbal
-
-    if cfg.backend.kind != "sim":
-        raise ConfigError(f"{cfg.path}: --mode base needs the simulator (the log moves the gimbal's base); this "
-                          f"config has backend.kind = {cfg.backend.kind!r}. Use a sim config, e.g. "
-                          f"configs/sim-3axis.toml, or --mode payload")
-    chain = Chain.from_config(cfg)
-    runs = {}
-
-    def with_comparison(run: BaseRun) -> dict:
-        comparison = _comparison(runs.get("unstabilized", run), run, args.stabilize, chain.n == 2)
-        return {**extra_summary, "replay": {**extra_summary.get("replay", {}), "stabilization": comparison}}
-
-    recorder = None
-    for name, hold in (("unstabilized", True), ("stabilized", False)):
-        bar = ProgressBar(f"replay (base, {name})")
-        with SimGimbal(cfg, realtime=bool(getattr(args, "realtime", False))) as gimbal:
-            observers = []
-            if args.video and not hold:
-                from .sim.render import VideoRecorder
-
-                recorder = VideoRecorder(gimbal, out / "video.mp4")
-                observers.append(recorder)
-            try:
-                runs[name] = run_base(gimbal, chain, path, args.rate, stabilize=args.stabilize, hold=hold,
-                                      policy=policy, out=out / "unstabilized" if hold else out, config=cfg,
-                                      progress=bar, observers=observers,
-                                      extra_summary=extra_summary if hold else with_comparison)
-            finally:
-                bar.close()
-                if recorder is not None:
-                    recorder.close()
-    comparison = _comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, chain.n == 2)
-    print_comparison(comparison, runs["stabilized"])
-    if recorder is not None:
-        print(f"  video: {recorder.path} ({recorder.frames} frames)")
-    return comparison
-
-
-def _comparison(unstab: BaseRun, stab: BaseRun, stabilize: str, pointing: bool) -> dict:
+def comparison(unstab: BaseRun, stab: BaseRun, stabilize: str, pointing: bool) -> dict:
     return {"stabilize": stabilize, "metric": metric_name(stabilize, pointing),
             "unstabilized_rms_deg": unstab.rms_deg, "unstabilized_max_deg": unstab.max_deg,
             "stabilized_rms_deg": stab.rms_deg, "stabilized_max_deg": stab.max_deg,
             "ratio_db": attenuation_db(stab.rms_deg, unstab.rms_deg),
             "clamped_ticks": stab.clamped_ticks, "rate_limited_ticks": stab.rate_limited_ticks, "ticks": stab.ticks}
-
-
-def print_comparison(c: dict, run: BaseRun) -> None:
-    """The table base mode prints at the end."""
-    ratio = c["ratio_db"]
-    rows = [
-        ("record", str(run.folder)),
-        ("base motion", f"{run.duration:.2f} s, {run.ticks} ticks, wall time {run.wall_time:.2f} s"),
-        ("camera deviation", f"{c['metric']} from the desired orientation, true camera, t >= 0"),
-        ("  unstabilized", f"RMS {c['unstabilized_rms_deg']:.3f}°, max {c['unstabilized_max_deg']:.3f}° "
-                           f"(joints held at zero)"),
-        ("  stabilized", f"RMS {c['stabilized_rms_deg']:.3f}°, max {c['stabilized_max_deg']:.3f}° "
-                         f"({c['stabilize']})"),
-        ("  ratio", "n/a (the base does not move)" if math.isnan(ratio) else f"{ratio:.1f} dB"),
-    ]
-    if c["clamped_ticks"] or c["rate_limited_ticks"]:
-        rows.append(("joint limits", f"clamped in {c['clamped_ticks']} ticks, rate-limited in "
-                                     f"{c['rate_limited_ticks']} of {c['ticks']}"))
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"  {key:<{width}}  {value}")

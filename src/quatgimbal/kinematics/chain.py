@@ -32,20 +32,21 @@ clamped angles together with a ``ClampReport``. Nothing is clamped silently.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import quaternion as Q
-from .errors import ReachabilityError, SingularityError
-from .kinematics_solve import (
-    FIX_TOL, LIMIT_TOL, LOCK_TOL, NP, PY, Aim, Choice, Forms, choose_one, dot,
+from .. import quaternion as Q
+from ..errors import ReachabilityError
+from .fast import FastPaths
+from .jacobian import Rates
+from .limits import POLICIES, ClampReport, LimitPolicy, _deg
+from .solve import (
+    FIX_TOL, LOCK_TOL, NP, Aim, Choice, Forms, dot,
     rodrigues, solve_aim, solve_orientation, wrap,
 )
 
 __all__ = ["Chain", "ClampReport", "POLICIES"]
 
-POLICIES = ("error", "clamp")
 _F64 = np.dtype(np.float64)
 #: samples solved per chunk: large enough to amortise Python overhead, small enough that
 #: the temporaries stay in cache (about 1.6x faster than whole 1e5 batches)
@@ -61,48 +62,7 @@ def _raise_at(name: str, bad: np.ndarray, what: str):
     raise ValueError(f"{name}{list(index) if index else ''}: {what}")
 
 
-def _deg(x: float) -> str:
-    return f"{math.degrees(x):.2f}°"
-
-
-@dataclass(frozen=True)
-class ClampReport:
-    """What ``policy="clamp"`` changed. Angles in radians.
-
-    ``names``, ``needed``, ``limit``, ``count`` have one entry per joint that was clamped
-    at least once: the joint name, the angle that was needed (the worst over the batch),
-    the limit it was clamped to, and how many samples were clamped. ``samples`` is the
-    batch size, ``outside_workspace`` the number of samples no joint angles can reach
-    (only for axis sets that do not reach every orientation; solved at the nearest edge
-    of the workspace). ``mask`` (batch shape + (n,), bool) marks each clamped joint of
-    each sample. ``bool(report)`` is True when anything was changed; ``str(report)``
-    says what in degrees.
-    """
-
-    names: tuple[str, ...] = ()
-    needed: tuple[float, ...] = ()
-    limit: tuple[float, ...] = ()
-    count: tuple[int, ...] = ()
-    samples: int = 1
-    outside_workspace: int = 0
-    mask: np.ndarray | None = field(default=None, compare=False, repr=False)
-
-    def __bool__(self) -> bool:
-        return bool(self.names) or self.outside_workspace > 0
-
-    def __str__(self) -> str:
-        if not self:
-            return "nothing clamped"
-        parts = [f"joint {name!r} clamped in {count} of {self.samples} samples "
-                 f"(needed {_deg(needed)}, limit {_deg(limit)})"
-                 for name, needed, limit, count in zip(self.names, self.needed, self.limit, self.count)]
-        if self.outside_workspace:
-            parts.append(f"{self.outside_workspace} of {self.samples} samples outside the "
-                         f"workspace of the axes (solved at its edge)")
-        return "; ".join(parts)
-
-
-class Chain:
+class Chain(LimitPolicy, Rates, FastPaths):
     """A serial chain of 2 or 3 revolute joints with a fixed payload frame.
 
     ``axes`` (n, 3): unit joint axes, outer first, each in its parent's frame at zero
@@ -212,21 +172,6 @@ class Chain:
             q = Q.multiply(q, self.payload_rotation)
         return q
 
-    def _forward_single(self, thetas: list) -> tuple:
-        """forward() for one pose in plain Python floats (the control loop's hot path)."""
-        x = y = z = 0.0
-        w = 1.0
-        for (ax, ay, az), theta in zip(self._axes_py, thetas):
-            h = 0.5 * theta
-            sh = math.sin(h)
-            bx, by, bz, bw = ax * sh, ay * sh, az * sh, math.cos(h)
-            x, y, z, w = (w * bx + x * bw + y * bz - z * by, w * by - x * bz + y * bw + z * bx,
-                          w * bz + x * by - y * bx + z * bw, w * bw - x * bx - y * by - z * bz)
-        if not self._payload_is_identity:
-            bx, by, bz, bw = self._payload_py
-            x, y, z, w = (w * bx + x * bw + y * bz - z * by, w * by - x * bz + y * bw + z * bx,
-                          w * bz + x * by - y * bx + z * bw, w * bw - x * bx - y * by - z * bz)
-        return x, y, z, w
 
     def forward_direction(self, angles) -> np.ndarray:
         """Unit forward (viewing) axis of the payload (..., 3) in the base frame."""
@@ -327,95 +272,9 @@ class Chain:
 
     # ------------------------------------------------------------------ singularities, rates
 
-    def singularity_distance(self, angles) -> np.ndarray:
-        """How far (...) the pose ``angles`` (..., n) is from a singularity, in [0, 1].
-
-        ``|det[a1, a2', x']|`` with the joint axes and, for 3-axis chains, x' = the inner
-        axis, for 2-axis chains x' = the forward axis, all as unit vectors in the base
-        frame. 1 for mutually orthogonal vectors, 0 at gimbal lock (outer and inner axis,
-        or outer axis and pointing direction, aligned) where the two solutions meet. It
-        depends on the middle angle only: ``|cos θ2|`` for Z-X-Y gimbals and pan-tilts.
-        For 3-axis chains it is the product of the Jacobian's singular values.
-        """
-        angles = self._as_angles(angles)
-        return np.abs(self._aim.jacobian_det(angles[..., 1]))
-
-    def jacobian(self, angles) -> np.ndarray:
-        """(..., 3, n): column i is joint i's unit axis in the base frame, so that the
-        payload's angular velocity (base frame, rad/s) is ``jacobian(angles) @ rates``."""
-        angles = self._as_angles(angles)
-        thetas = angles.tolist() if angles.ndim == 1 else [angles[..., i] for i in range(self.n)]
-        cols = [np.broadcast_to(self.axes[0], angles.shape[:-1] + (3,))]
-        q = Q.from_axis_angle(self.axes[0], thetas[0])
-        cols.append(Q.rotate(q, self.axes[1]))
-        if self.n == 3:
-            q = Q.multiply(q, Q.from_axis_angle(self.axes[1], thetas[1]))
-            cols.append(Q.rotate(q, self.axes[2]))
-        return np.stack(cols, axis=-1)
-
-    def angular_velocity(self, angles, rates) -> np.ndarray:
-        """Payload angular velocity (..., 3) in the base frame (rad/s) for joint rates (..., n)."""
-        rates = self._as_batch(rates, self.n, "rates")
-        return np.einsum("...ij,...j->...i", self.jacobian(angles), rates)
-
-    def joint_rates(self, angles, omega, least_squares: bool = False, damping: float = 0.05,
-                    singular_tol: float = 1e-6) -> np.ndarray:
-        """Joint rates (..., n) rad/s making the payload angular velocity ``omega`` (..., 3)
-        (base frame, rad/s) at ``angles`` (..., n).
-
-        3-axis: solves ``jacobian(angles) @ rates = omega`` exactly. 2-axis: the gimbal
-        cannot twist about its forward axis, so this is least squares by nature: the rates
-        that move the forward axis as ``omega`` would (the component of ``omega`` along
-        the forward axis is dropped; exact whenever ``omega`` is reachable).
-
-        Where ``singularity_distance(angles) < singular_tol`` the answer does not exist or
-        is unbounded: ``SingularityError``, unless ``least_squares=True``, which returns
-        damped least squares ``Σ σᵢ/(σᵢ² + λᵢ²) vᵢ uᵢᵀ omega`` over the singular values σᵢ
-        of the (projected) Jacobian, with ``λᵢ² = max(damping² − σᵢ², 0)``: exact where
-        every σᵢ ≥ ``damping``, continuous, and each rate component bounded by
-        ``|omega| / damping`` near the singularity (the unreachable part of ``omega`` is
-        dropped rather than amplified).
-        """
-        angles = self._as_angles(angles)
-        omega = self._as_batch(omega, 3, "omega")
-        jac = self.jacobian(angles)
-        if self.n == 3 and angles.ndim == 1 and omega.ndim == 1:
-            rates = _solve3_well_conditioned(jac, omega, max(singular_tol, 3.0 * damping if least_squares else 0.0))
-            if rates is not None:
-                return rates
-        if not least_squares:
-            dist = np.broadcast_to(self.singularity_distance(angles), np.broadcast_shapes(
-                angles.shape[:-1], omega.shape[:-1]))
-            bad = np.flatnonzero(dist.reshape(-1) < singular_tol)
-            if bad.size:
-                raise SingularityError(self._singular_message(angles, dist, bad[0], singular_tol))
-        if self.n == 2:
-            d = self.forward_direction(angles)
-            jac = jac - d[..., :, None] * np.einsum("...i,...ij->...j", d, jac)[..., None, :]
-        u, s, vt = np.linalg.svd(jac, full_matrices=False)
-        lam2 = np.maximum(damping * damping - s * s, 0.0) if least_squares else 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gain = np.where(s > 0.0, s / (s * s + lam2), 0.0)
-        coords = np.einsum("...ij,...i->...j", u, omega) * gain
-        return np.einsum("...ji,...j->...i", vt, coords)
 
     # ------------------------------------------------------------------ limits
 
-    def enforce_limits(self, angles, policy: str = "error"):
-        """Check joint angles (..., n) against the limits (no 2π shifting).
-
-        ``policy="error"``: returns ``angles`` (float array) or raises ``ReachabilityError``
-        naming the first offending sample and joint. ``"clamp"``: ``(clamped, ClampReport)``.
-        """
-        self._check_policy(policy)
-        angles = self._as_angles(angles)
-        flat = np.ascontiguousarray(angles.reshape(-1, self.n).T)
-        count = flat.shape[1]
-        return self._apply_policy(flat, np.ones(count, bool), np.zeros(count, bool), policy,
-                                  "joint angles", None, angles.shape[:-1])
-
-    # ------------------------------------------------------------------ internals: candidates
-    # Batches are joint-major: near (n, N), candidates (n, B, N), ok (N,).
 
     def _candidates(self, qf, near_f, start=0):
         """``(ok, candidates (n, 2, N), None)`` for quaternions qf (N, 4) (rows from ``start``)."""
@@ -500,64 +359,6 @@ class Chain:
 
     # ------------------------------------------------------------------ internals: fast paths
 
-    def _nothing_clamped(self) -> ClampReport:
-        return ClampReport(samples=1, mask=np.zeros(self.n, bool))
-
-    def _fast_near(self, near):
-        if near is None:
-            return self._zero
-        if type(near) is np.ndarray and near.shape == (self.n,) and near.dtype is _F64:
-            values = near.tolist()
-        elif isinstance(near, (tuple, list)) and len(near) == self.n:
-            values = [float(v) for v in near]
-        else:
-            return None
-        return values if math.isfinite(sum(values)) else None
-
-    def _fast_finish(self, cands, near, max_jump):
-        best = choose_one(cands, near, self._lo_list, self._hi_list)
-        if best is None:
-            return None
-        if max_jump is not None and max(abs(b - v) for b, v in zip(best, near)) > max_jump:
-            return None  # maybe a forced jump: the batch path decides and explains
-        return np.array(best)
-
-    def _fast_inverse(self, q, near, max_jump):
-        """One quaternion in plain floats; None hands over to the batch path (lock, limits)."""
-        if type(q) is not np.ndarray or q.shape != (4,) or q.dtype is not _F64:
-            return None
-        x, y, z, w = q.tolist()
-        if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):
-            return None
-        near_v = self._fast_near(near)
-        if near_v is None:
-            return None
-        if self.n == 3:
-            c, wp, wq, yp, yq = self._forms.single(x, y, z, w)
-            ok, s2, cands = solve_orientation(self._aim, self._rev, c, wp, wq, yp, yq, PY)
-            if not ok or s2 < FIX_TOL ** 2:
-                return None
-        else:
-            c, tp, tq = self._forms.single(x, y, z, w)
-            ok, s2, cands = solve_aim(self._aim, c, tp, tq, PY)
-            if not ok or s2 < LOCK_TOL ** 2:
-                return None
-        return self._fast_finish(cands, near_v, max_jump)
-
-    def _fast_point(self, direction, near, max_jump):
-        if type(direction) is not np.ndarray or direction.shape != (3,) or direction.dtype is not _F64:
-            return None
-        x, y, z = direction.tolist()
-        n2 = x * x + y * y + z * z
-        near_v = self._fast_near(near)
-        if not (math.isfinite(n2) and n2 > 1e-300) or near_v is None:
-            return None
-        k = 1.0 / math.sqrt(n2)
-        c, tp, tq = (k * (e0 * x + e1 * y + e2 * z) for e0, e1, e2 in self._aim.frame)
-        ok, s2, cands = solve_aim(self._aim, c, tp, tq, PY)
-        if not ok or s2 < LOCK_TOL ** 2:
-            return None
-        return self._fast_finish(cands, near_v, max_jump)
 
     # ------------------------------------------------------------------ internals: policy
 
@@ -580,70 +381,9 @@ class Chain:
             inside = inside and bool(choice.feasible.all())  # then nothing is outside the limits
         return self._apply_policy(angles, ok, forced, policy, what, max_jump, batch, inside and not forced.any())
 
-    def _outside(self, angles):
-        """(n, N) mask of angles outside the limits (beyond LIMIT_TOL)."""
-        return (angles < self._lo[:, None] - LIMIT_TOL) | (angles > self._hi[:, None] + LIMIT_TOL)
-
-    def _apply_policy(self, angles, ok, forced, policy, what, max_jump, batch, inside=False):
-        """Raise or clamp joint-major ``angles`` (n, N) (``ok`` False = outside the workspace;
-        ``inside``: known to be inside the limits); returns (..., n) angles, with a
-        ClampReport for ``policy="clamp"``."""
-        shape = batch + (self.n,)
-        outside = np.zeros(angles.shape, bool) if inside else self._outside(angles)
-        bad = ~ok if inside else outside.any(axis=0) | ~ok
-        if policy == "error":
-            if bad.any():
-                raise ReachabilityError(self._reach_message(angles, outside, ok, forced, bad, what, max_jump))
-            return np.ascontiguousarray(angles.T).reshape(shape)
-        clamped = np.clip(angles, self._lo[:, None], self._hi[:, None])
-        counts = outside.sum(axis=1)
-        joints = np.flatnonzero(counts)
-        needed, limit = [], []
-        for j in joints:
-            excess = np.maximum(angles[j] - self._hi[j], self._lo[j] - angles[j])
-            worst = int(np.argmax(excess))
-            needed.append(float(angles[j, worst]))
-            limit.append(float(clamped[j, worst]))
-        report = ClampReport(names=tuple(self.names[j] for j in joints), needed=tuple(needed),
-                             limit=tuple(limit), count=tuple(int(counts[j]) for j in joints),
-                             samples=angles.shape[1], outside_workspace=int(np.count_nonzero(~ok)),
-                             mask=np.ascontiguousarray(outside.T).reshape(shape))
-        return np.ascontiguousarray(clamped.T).reshape(shape), report
-
-    def _reach_message(self, angles, outside, ok, forced, bad, what, max_jump):
-        rows = np.flatnonzero(bad)
-        i, total = rows[0], angles.shape[1]
-        if not ok[i]:
-            return self._workspace_message(rows, total, what)
-        where = "" if total == 1 else f"sample {i} of {total} ({len(rows)} out of reach): "
-        text = "; ".join(f"joint {self.names[j]!r} needs {_deg(angles[j, i])} but its limits are "
-                         f"[{_deg(self._lo[j])}, {_deg(self._hi[j])}]" for j in np.flatnonzero(outside[:, i]))
-        if forced[i]:
-            text = (f"{where}to stay continuous, {text}; the nearest solution inside the limits is a "
-                    f"jump of more than max_jump = {_deg(max_jump)}")
-        else:
-            text = f"{where}{what} out of reach: {text}"
-        return f"{text}. Command a reachable {what}, or pass policy='clamp' to clamp and get a ClampReport"
-
-    def _workspace_message(self, rows, total, what):
-        where = "" if total == 1 else f"sample {rows[0]} of {total} ({len(rows)} such): "
-        return (f"{where}{what} outside the workspace of the joint axes {self.axes.tolist()} "
-                f"({', '.join(map(repr, self.names))}): no joint angles reach it; command another {what}")
-
-    def _singular_message(self, angles, dist, i, tol):
-        flat = angles.reshape(-1, self.n)
-        pose = ", ".join(f"{name} {_deg(a)}" for name, a in zip(self.names, flat[min(i, len(flat) - 1)]))
-        inner = f"inner axis {self.names[-1]!r}" if self.n == 3 else "the pointing direction"
-        return (f"joint rates are singular at {pose} (gimbal lock: outer axis {self.names[0]!r} aligned "
-                f"with {inner}, singularity_distance {float(dist.reshape(-1)[i]):.3g} < {tol:g}); "
-                f"slow down near the singularity or pass least_squares=True for a damped answer")
 
     # ------------------------------------------------------------------ internals: inputs
 
-    @staticmethod
-    def _check_policy(policy):
-        if policy not in POLICIES:
-            raise ValueError(f"policy: expected one of {', '.join(map(repr, POLICIES))}, got {policy!r}")
 
     @staticmethod
     def _as_batch(x, size, name, nonzero=False) -> np.ndarray:
@@ -676,21 +416,3 @@ class Chain:
         return np.ascontiguousarray(flat.T)
 
 
-def _solve3_well_conditioned(jac, omega, min_det: float):
-    """Cramer's rule for one 3x3 Jacobian whose |det| >= ``min_det``, else None.
-
-    The columns are unit vectors, so the largest singular value is at most sqrt(3) and
-    the smallest at least |det| / 3: with ``min_det = 3 * damping`` every singular value
-    is >= damping and the damped least-squares answer is the exact one. (The single-call
-    fast path of ``joint_rates``: no SVD.)
-    """
-    (a, b, c), (d, e, f), (g, h, i) = jac.tolist()
-    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * co0 + b * co1 + c * co2
-    if not abs(det) >= min_det:
-        return None
-    x, y, z = omega.tolist()
-    return np.array((
-        (x * co0 + y * (c * h - b * i) + z * (b * f - c * e)) / det,
-        (x * co1 + y * (a * i - c * g) + z * (c * d - a * f)) / det,
-        (x * co2 + y * (b * g - a * h) + z * (a * e - b * d)) / det))

@@ -27,7 +27,7 @@ import functools
 
 import numpy as np
 
-from ._quat_check import MIN_NORM2
+from ._check import MIN_NORM2
 
 CHUNK = 8192
 #: to_matrix's BLAS product stays below OpenBLAS's threading threshold (M·N·K = 2048·9·10):

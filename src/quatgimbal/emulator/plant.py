@@ -7,7 +7,7 @@ its Profile Velocity / Acceleration, a velocity goal, a stop (bus watchdog), a r
 multi-turn count (reboot, Clear). The plant answers :meth:`Plant.present`.
 
 - :class:`ServoModelPlant` (the default) wraps the project's servo model
-  (:class:`quatgimbal.servo_model.ServoModel`): the firmware profile and PID sampled at
+  (:class:`quatgimbal.servo.model.ServoModel`): the firmware profile and PID sampled at
   1 kHz on the quantized position, driving a rigid shaft with back-EMF damping.
 - :class:`IdealProfilePlant` is a clearly simple stand-in: the firmware's profile followed
   by a first-order lag whose time constant comes from the Position P gain
@@ -24,11 +24,11 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-from ..servo_model import TICKS_PER_RAD
-from .control_table import ACCELERATION_UNIT_REV_S2, PWM_FULL_SCALE, TICKS_PER_REV, VELOCITY_UNIT_RAD_S
+from ..servo import TICKS_PER_RAD
+from ..dynamixel.control_table import ACCELERATION_UNIT_REV_S2, PWM_FULL_SCALE, TICKS_PER_REV, VELOCITY_UNIT_RAD_S
 
 if TYPE_CHECKING:
-    from .control_table import ModelSpec
+    from ..dynamixel.control_table import ModelSpec
 
 #: kp (N·m/rad) per unit of stall torque and Position P gain: (1/128)·(4096/2π)/885.
 KP_PER_STALL_AND_P = (1.0 / 128.0) * TICKS_PER_RAD / PWM_FULL_SCALE
@@ -254,7 +254,7 @@ def _approach(value: float, target: float, max_change: float) -> float:
 
 
 class ServoModelPlant:
-    """The project's :class:`~quatgimbal.servo_model.ServoModel` as a plant.
+    """The project's :class:`~quatgimbal.servo.model.ServoModel` as a plant.
 
     Position modes only in the model; velocity mode is emulated as a profile towards a goal
     4096 turns away at ``|Goal Velocity|``. ``servo_model_options`` go to ``ServoModel``
@@ -264,7 +264,7 @@ class ServoModelPlant:
     _FAR_TICKS = TICKS_PER_REV * 4096
 
     def __init__(self, spec: ModelSpec, position_ticks: float = 2048.0, t: float = 0.0, **servo_model_options):
-        from ..servo_model import ServoModel, ServoSettings, with_profile  # noqa: PLC0415 (optional piece)
+        from ..servo import ServoModel, ServoSettings, with_profile  # noqa: PLC0415 (optional piece)
 
         self._with_profile = with_profile
         self._spec = spec

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import LogFormatError, MissingDependency
-from .record import QUAT
+from ..errors import LogFormatError, MissingDependency
+from ..control.record import QUAT
 
 
 def read_run(folder: Path) -> dict[str, np.ndarray]:
@@ -70,3 +70,16 @@ def plot_run(folder: Path, title: str | None = None) -> Path:
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
+
+
+def _plot_command(args) -> int:
+    path = plot_run(Path(args.run_dir))
+    print(f"plot: {path}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``plot`` to the subcommands ``sub``."""
+    p = sub.add_parser("plot", help="plot a recorded run (writes RUN_DIR/plot.png)")
+    p.add_argument("run_dir")
+    p.set_defaults(func=_plot_command)

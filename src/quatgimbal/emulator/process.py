@@ -20,11 +20,11 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from ..errors import BackendError
-from .emulator import Emulator, FaultOptions
+from .server import Emulator, FaultOptions
 
 _START_TIMEOUT_S = 30.0
 _CHILD_CODE = ("import sys; from multiprocessing.connection import Connection; "
-               "from quatgimbal.dynamixel.emulator_process import _child_main; "
+               "from quatgimbal.emulator.process import _child_main; "
                "_child_main(Connection(int(sys.argv[1])))")
 
 

@@ -92,7 +92,7 @@ class TwinPlant:
 
     def set_goal(self, goal_ticks: float, profile_velocity: int, profile_acceleration: int, *,
                  time_based: bool, t: float) -> None:
-        from ..servo_model import with_profile
+        from ..servo import with_profile
 
         self.advance_to(t)
         settings = with_profile(self.servo.settings, profile_velocity, profile_acceleration, time_based)

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import math
 
-from ..servo_model import RAD_PER_TICK, TICKS_PER_RAD
-from ..servo_model import TICKS_PER_TURN as TICKS_PER_REV
+from .specs import RAD_PER_TICK, TICKS_PER_RAD
+from .specs import TICKS_PER_TURN as TICKS_PER_REV
 #: Present Velocity unit, 0.229 rev/min, in rad/s (0.02398 rad/s).
-from ..servo_model import VELOCITY_UNIT as RAD_S_PER_VELOCITY_UNIT
+from .specs import VELOCITY_UNIT as RAD_S_PER_VELOCITY_UNIT
 #: Position Control Mode (Operating Mode 3) accepts goals in this range of ticks.
 POSITION_MODE_TICKS = (0, TICKS_PER_REV - 1)
 

@@ -58,8 +58,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import quaternion as quat
-from .errors import ConfigError, LogFormatError, ReachabilityError
+from .. import quaternion as quat
+from ..errors import LogFormatError, ReachabilityError
 
 #: inverse kinematics may switch to the far solution inside the limits only within this
 #: step (rad) of the previous command; beyond it the clip policy clamps (as joint_trajectory)
@@ -81,7 +81,7 @@ def read(path, *, format=None, frame=None, drop_bad=False, topic=None, columns=N
     """``logs.read_log`` with only the given options. ``topic`` names the ULog / ROS topic,
     or the DataFlash message (``XKQ``, ``NKQ1``, ``ATT``...). A log whose frame is unknown
     (plain tables) must be declared with ``frame``: LogFormatError otherwise."""
-    from .logs import detect_format, read_log
+    from ..logs import detect_format, read_log
 
     path = Path(path)
     fmt = format or detect_format(path)
@@ -101,7 +101,7 @@ def knots(log, rate_hz: float, *, tare="yaw", offset=0.0, window=None, speed=1.0
     """``logs.prepare`` onto a grid at the log's own median sample rate in replay time
     (``speed`` / median interval), at most ``rate_hz``. Returns ``Prepared(t, q, report)``;
     the report also gives ``knot_rate_hz``."""
-    from .logs import prepare
+    from ..logs import prepare
 
     steps = np.diff(log.t)
     steps = steps[steps > 0.0]
@@ -115,7 +115,7 @@ def knots(log, rate_hz: float, *, tare="yaw", offset=0.0, window=None, speed=1.0
 def smooth_path(prepared):
     """The C2 spline (``Waypoints``, ``end="chord"``) through the prepared knots. A single
     knot becomes a hold of one knot interval."""
-    from .trajectory import Waypoints
+    from ..trajectory import Waypoints
 
     t, q = prepared.t, prepared.q
     if len(t) < 2:
@@ -212,7 +212,7 @@ def _seconds(x: float) -> str:
 
 def free_chain(chain):
     """``chain`` without joint angle limits (same axes, payload, rate limits)."""
-    from .kinematics import Chain
+    from ..kinematics import Chain
 
     return Chain(chain.axes, None, chain.payload_rotation, chain.forward_axis, chain.names, chain.max_rates,
                  chain.max_accels)
@@ -301,7 +301,7 @@ def fit_limits(path, chain, rate_hz: float, policy: str = "slow", source: str = 
     ``rate_hz`` within the gimbal's limits by ``policy`` (see the module doc). Returns
     ``(JointTrajectory, LimitsReport)``; ``error`` raises ReachabilityError instead of
     changing anything."""
-    from .trajectory.base import sample_times
+    from ..trajectory.base import sample_times
 
     if policy not in ("slow", "clip", "scale", "error"):
         raise ValueError(f"policy: expected slow, clip, scale or error, got {policy!r}")
@@ -326,7 +326,7 @@ def fit_limits(path, chain, rate_hz: float, policy: str = "slow", source: str = 
 
 
 def _clip(chain, t, qs, rate_hz, report):
-    from .trajectory import sampled_joint_trajectory
+    from ..trajectory import sampled_joint_trajectory
 
     angles, clamped, limited = clip_path(chain, qs, rate_hz)
     changed = clamped.any(axis=1) | limited.any(axis=1)
@@ -342,9 +342,9 @@ def _clip(chain, t, qs, rate_hz, report):
 
 
 def _slow(path, chain, rate_hz, report):
-    from .trajectory import joint_trajectory
+    from ..trajectory import joint_trajectory
 
-    from .trajectory.joint import DEFAULT_MARGIN
+    from ..trajectory.joint import DEFAULT_MARGIN
 
     joint_traj = joint_trajectory(path, chain, rate_hz, near=np.zeros(chain.n))
     if joint_traj.report.margin < DEFAULT_MARGIN:
@@ -385,7 +385,7 @@ def _strict(path, chain, rate_hz, report, source):
 
 
 def _scale(path, chain, rate_hz, report, source):
-    from .trajectory import Waypoints
+    from ..trajectory import Waypoints
 
     knots_q, times = path.qs, path.times
     q_ref = knots_q[0]
@@ -421,107 +421,3 @@ def _scale(path, chain, rate_hz, report, source):
                                 f"reach between its samples; choose --limits clip")
     report.scale = s
     return joint_traj
-
-
-# --------------------------------------------------------------------------- the command
-
-
-def describe(log, prepared) -> str:
-    """One paragraph on what is replayed: the log, its frame, the tare and the time span."""
-    r = prepared.report
-    where = log.meta.get("topic") or log.meta.get("message")
-    lines = [f"replay: {log.source} ({log.format}{', ' + str(where) if where else ''}): {len(log)} samples, "
-             f"{log.duration:.2f} s",
-             f"  frame {r['frame']} -> gimbal base (x forward, y left, z up) in world {r['world']}; tare {r['tare']}"
-             + (f" (initial heading {math.degrees(r['initial_heading_rad']):.1f}° removed)"
-                if r.get("initial_heading_rad") is not None else ""),
-             f"  log {r['log_span_s'][0]:.2f}-{r['log_span_s'][1]:.2f} s at {r['speed']:g}x -> "
-             f"{r['duration_s']:.2f} s; knots at {r['knot_rate_hz']:.1f} Hz, C2 spline"]
-    fixes = [f"{n} {what}" for n, what in ((log.dropped, "bad samples dropped"), (r["unsorted"], "out of order"),
-                                            (r["duplicates_removed"], "duplicate times removed"),
-                                            (r["sign_flips"], "quaternion sign flips made continuous"),
-                                            (len(r["gaps"]), f"gaps > {r['gap_hold_s']:g} s held")) if n]
-    if fixes:
-        lines.append("  " + "; ".join(fixes))
-    return "\n".join(lines)
-
-
-#: the readers' hints name Python options; at the command line they are flags
-_CLI_HINTS = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"), ("pass format=", "pass --format"),
-              ("columns='", "--columns '"))
-
-
-def _cli_hints(message: str) -> str:
-    for python, flag in _CLI_HINTS:
-        message = message.replace(python, flag)
-    return message
-
-
-def replay_command(args) -> int:
-    """``quatgimbal replay`` (see the module doc and :mod:`quatgimbal.stabilize`)."""
-    from . import config as config_module
-    from .cli import default_out, project_path
-    from .plot import plot_run
-
-    cfg = config_module.load(project_path(args.config))
-    base_mode = args.mode == "base"
-    policy = args.limits or ("clip" if base_mode else "slow")
-    if args.video and cfg.backend.kind != "sim":
-        raise ConfigError(f"{cfg.path}: --video renders the simulator; this config drives real servos "
-                          f"(backend.kind = {cfg.backend.kind!r})")
-    try:
-        log = read(args.log, format=args.format, frame=args.frame, drop_bad=args.drop_bad, topic=args.topic,
-                   columns=args.columns, euler_seq=args.euler_seq, angle_unit=args.angle_unit,
-                   time_unit=args.time_unit)
-        prepared = knots(log, args.rate, tare=args.tare, offset=args.offset, window=args.window, speed=args.speed,
-                         world=args.world, mount=args.mount)
-    except (LogFormatError, ConfigError) as exc:
-        message = _cli_hints(str(exc))
-        if str(args.log) not in message:
-            message = f"{args.log}: {message}"
-        raise type(exc)(message) from None
-    path = smooth_path(prepared)
-    out = Path(args.out or default_out("replay"))
-    print(describe(log, prepared))
-    summary = {"replay": {"mode": args.mode, "log": {"source": log.source, "format": log.format,
-                                                      "frame": log.frame, "samples": len(log),
-                                                      "duration_s": log.duration, "dropped": log.dropped,
-                                                      "meta": log.meta},
-                          "prepare": prepared.report}}
-    if base_mode:
-        from .stabilize import replay_base
-
-        summary["replay"]["limits"] = {"policy": policy}
-        replay_base(args, cfg, path, out, policy, summary)
-        title = f"quatgimbal replay --mode base --stabilize {args.stabilize}: {Path(log.source).name}"
-    else:
-        _replay_payload(args, cfg, path, out, policy, summary)
-        title = f"quatgimbal replay: {Path(log.source).name}"
-    print(f"  plot: {plot_run(out, title=title)}")
-    return 0
-
-
-def _replay_payload(args, cfg, path, out: Path, policy: str, summary: dict) -> None:
-    from .commands import play
-    from .kinematics import Chain
-
-    joint_traj, limits = fit_limits(path, Chain.from_config(cfg), args.rate, policy, source=str(args.log))
-    print(f"  limits ({policy}):")
-    for line in limits.lines():
-        print(f"    {line}")
-    summary["replay"]["limits"] = limits.as_dict()
-    recorders = []
-
-    def video(gimbal):
-        from .sim.render import VideoRecorder
-
-        recorders.append(VideoRecorder(gimbal, out / "video.mp4"))
-        return recorders[-1]
-
-    try:
-        play(joint_traj, args, "replay", observers=[video] if args.video else (), extra_summary=summary, out=out)
-    finally:
-        for recorder in recorders:
-            recorder.close()
-    for recorder in recorders:
-        print(f"  video: {recorder.path} ({recorder.frames} frames)")

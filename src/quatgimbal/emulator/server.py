@@ -2,8 +2,8 @@
 
 Two layers:
 
-- :class:`DynamixelBus` turns instruction packets into status packets for a set of
-  :class:`~.emulated_servo.EmulatedServo` (addressing, broadcast, Sync/Bulk/Fast reads,
+- :class:`EmulatedBus` turns instruction packets into status packets for a set of
+  :class:`~.servo.EmulatedServo` (addressing, broadcast, Sync/Bulk/Fast reads,
   Status Return Level, which servos hear the current baud rate). It is pure: feed it bytes,
   get the replies with their return delays. Conformance tests use it directly.
 - :class:`Emulator` puts a bus on the master side of a pty (``port_path`` is the slave,
@@ -34,9 +34,9 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 from ..errors import BackendError, ConfigError
-from .control_table import HARDWARE_ERROR_BITS, ModelSpec, model_spec
-from .emulated_servo import EmulatedServo, IdealProfilePlant, Plant
-from .protocol import (
+from ..dynamixel.control_table import HARDWARE_ERROR_BITS, ModelSpec, model_spec
+from .servo import EmulatedServo, IdealProfilePlant, Plant
+from ..dynamixel.protocol import (
     BROADCAST_ID,
     CorruptPacket,
     ErrorNumber,
@@ -49,7 +49,7 @@ from .protocol import (
     transfer_time_s,
 )
 
-__all__ = ["DynamixelBus", "Emulator", "FaultOptions", "ManualClock", "Reply", "parse_fault_spec", "run_emulator"]
+__all__ = ["EmulatedBus", "Emulator", "FaultOptions", "ManualClock", "Reply", "parse_fault_spec", "run_emulator"]
 
 #: Sleep with ``time.sleep`` until this long before a deadline, then busy-wait.
 _BUSY_WAIT_S = 200e-6
@@ -80,7 +80,7 @@ class ManualClock:
         return self.t
 
 
-class DynamixelBus:
+class EmulatedBus:
     """Protocol 2.0 dispatch for servos sharing one bus.
 
     ``crc_error_reply``: a servo addressed by a packet whose CRC is wrong answers with a
@@ -327,19 +327,19 @@ class DynamixelBus:
 
 
 _UNICAST_HANDLERS = {
-    Instruction.PING: DynamixelBus._ping,
-    Instruction.READ: DynamixelBus._read,
-    Instruction.WRITE: DynamixelBus._write,
-    Instruction.REG_WRITE: DynamixelBus._reg_write,
-    Instruction.ACTION: DynamixelBus._action,
-    Instruction.FACTORY_RESET: DynamixelBus._factory_reset,
-    Instruction.REBOOT: DynamixelBus._reboot,
-    Instruction.CLEAR: DynamixelBus._clear,
+    Instruction.PING: EmulatedBus._ping,
+    Instruction.READ: EmulatedBus._read,
+    Instruction.WRITE: EmulatedBus._write,
+    Instruction.REG_WRITE: EmulatedBus._reg_write,
+    Instruction.ACTION: EmulatedBus._action,
+    Instruction.FACTORY_RESET: EmulatedBus._factory_reset,
+    Instruction.REBOOT: EmulatedBus._reboot,
+    Instruction.CLEAR: EmulatedBus._clear,
 }
 
 
 def _broadcast_of(unicast: Callable) -> Callable:
-    def run(bus: DynamixelBus, params: bytes, targets: list[EmulatedServo], now: float) -> list[Reply]:
+    def run(bus: EmulatedBus, params: bytes, targets: list[EmulatedServo], now: float) -> list[Reply]:
         for servo in targets:
             unicast(bus, servo, params, now)
         return []
@@ -347,19 +347,19 @@ def _broadcast_of(unicast: Callable) -> Callable:
 
 
 _BROADCAST_HANDLERS = {
-    Instruction.PING: DynamixelBus._broadcast_ping,
-    Instruction.WRITE: _broadcast_of(DynamixelBus._write),
-    Instruction.REG_WRITE: _broadcast_of(DynamixelBus._reg_write),
-    Instruction.ACTION: _broadcast_of(DynamixelBus._action),
-    Instruction.CLEAR: _broadcast_of(DynamixelBus._clear),
-    Instruction.FACTORY_RESET: DynamixelBus._broadcast_factory_reset,
-    Instruction.REBOOT: DynamixelBus._broadcast_reboot,
-    Instruction.SYNC_READ: DynamixelBus._sync_read,
-    Instruction.FAST_SYNC_READ: DynamixelBus._fast_sync_read,
-    Instruction.SYNC_WRITE: DynamixelBus._sync_write,
-    Instruction.BULK_READ: DynamixelBus._bulk_read,
-    Instruction.FAST_BULK_READ: DynamixelBus._fast_bulk_read,
-    Instruction.BULK_WRITE: DynamixelBus._bulk_write,
+    Instruction.PING: EmulatedBus._broadcast_ping,
+    Instruction.WRITE: _broadcast_of(EmulatedBus._write),
+    Instruction.REG_WRITE: _broadcast_of(EmulatedBus._reg_write),
+    Instruction.ACTION: _broadcast_of(EmulatedBus._action),
+    Instruction.CLEAR: _broadcast_of(EmulatedBus._clear),
+    Instruction.FACTORY_RESET: EmulatedBus._broadcast_factory_reset,
+    Instruction.REBOOT: EmulatedBus._broadcast_reboot,
+    Instruction.SYNC_READ: EmulatedBus._sync_read,
+    Instruction.FAST_SYNC_READ: EmulatedBus._fast_sync_read,
+    Instruction.SYNC_WRITE: EmulatedBus._sync_write,
+    Instruction.BULK_READ: EmulatedBus._bulk_read,
+    Instruction.FAST_BULK_READ: EmulatedBus._fast_bulk_read,
+    Instruction.BULK_WRITE: EmulatedBus._bulk_write,
 }
 
 
@@ -478,7 +478,7 @@ class Emulator:
                               now=now, boot_time_s=boot_time_s, plant=make_plant(servo_id))
                 for servo_id in ids
             ]
-        self.bus = DynamixelBus(servos, clock=clock, crc_error_reply=crc_error_reply)
+        self.bus = EmulatedBus(servos, clock=clock, crc_error_reply=crc_error_reply)
         self.bus_baud = bus_baud
         self.wire_timing = wire_timing
         self._rng = random.Random(seed)
@@ -510,7 +510,7 @@ class Emulator:
         return self.bus.servos
 
     def servo(self, servo_id: int) -> EmulatedServo:
-        """The servo that now has ID ``servo_id`` (see :meth:`DynamixelBus.servo`)."""
+        """The servo that now has ID ``servo_id`` (see :meth:`EmulatedBus.servo`)."""
         return self.bus.servo(servo_id)
 
     def read_value(self, servo_id: int, name: str) -> int:

@@ -19,7 +19,7 @@ import warnings
 
 import numpy as np
 
-from ._quat_batch import multiply as _multiply
+from ._batch import multiply as _multiply
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 SEQUENCES = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "XYX", "XZX", "YXY", "YZY", "ZXZ", "ZYZ")

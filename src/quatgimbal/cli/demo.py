@@ -6,21 +6,23 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from .options import add_config
+from .paths import project_path
+
 DEMO_TRAJECTORY = "configs/trajectories/demo.toml"
 VIDEO_FPS = 20
 
 
 def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool = True) -> int:
-    from . import config as config_module
-    from .cli import project_path
-    from .commands import print_summary
-    from .errors import ConfigError
-    from .kinematics import Chain
-    from .loop import run
+    from .. import config as config_module
+    from .output import print_summary
+    from ..errors import ConfigError
+    from ..kinematics import Chain
+    from ..control.loop import run
     from .plot import plot_run
     from .progress import ProgressBar
-    from .sim.backend import SimGimbal
-    from .trajectory import load_trajectory
+    from ..backends import open_gimbal
+    from ..config import load_trajectory
 
     cfg = config_module.load(config_path)
     if cfg.backend.kind != "sim":
@@ -30,11 +32,11 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
     if out.exists():
         shutil.rmtree(out)
     bar = ProgressBar("demo")
-    with SimGimbal(cfg) as gimbal:
+    with open_gimbal(cfg) as gimbal:
         observers = []
         recorder = None
         if video:
-            from .sim.render import VideoRecorder
+            from ..sim.render import VideoRecorder
 
             recorder = VideoRecorder(gimbal, out / "video.mp4", fps=VIDEO_FPS)
             observers.append(recorder)
@@ -53,3 +55,18 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
     if recorder is not None:
         print(f"  video: {recorder.path} ({recorder.frames} frames)")
     return 0
+
+
+def _demo_command(args) -> int:
+    return run_demo(config_path=project_path(args.config), out=Path(args.out), rate_hz=args.rate,
+                    video=not args.no_video)
+
+
+def register(sub) -> None:
+    """Add ``demo`` to the subcommands ``sub``."""
+    p = sub.add_parser("demo", help="run the showcase trajectory on the simulated gimbal")
+    add_config(p)
+    p.add_argument("--out", default="runs/demo", help="record folder (default: runs/demo)")
+    p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
+    p.add_argument("--no-video", action="store_true", help="skip the video (faster)")
+    p.set_defaults(func=_demo_command)

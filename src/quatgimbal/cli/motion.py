@@ -1,0 +1,153 @@
+"""``quatgimbal move``, ``run`` and ``view``, and the shared helpers that open a gimbal and play a run."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .. import config as config_module
+from ..errors import BackendError, ConfigError
+from .options import add_config, add_run_options
+from .output import print_summary
+
+
+def open_for_run(args):
+    """Load ``args.config`` and open its gimbal, applying --port / --realtime overrides."""
+    from .paths import project_path
+    from ..backends import open_gimbal
+    from ..kinematics import Chain
+
+    cfg = config_module.load(project_path(args.config))
+    options = {}
+    if getattr(args, "port", None):
+        if cfg.backend.kind != "dynamixel":
+            raise ConfigError(f"{cfg.path}: --port is for Dynamixel configs; this one has backend.kind = 'sim'")
+        options["port"] = args.port
+    if getattr(args, "realtime", False) and cfg.backend.kind == "sim":
+        options["realtime"] = True
+    return cfg, Chain.from_config(cfg), open_gimbal(cfg, **options)
+
+
+def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None):
+    """Open the gimbal, run ``trajectory`` with a progress bar, print the summary."""
+    from .paths import default_out
+    from ..control.loop import run
+    from .progress import ProgressBar
+
+    cfg, chain, gimbal = open_for_run(args)
+    if callable(trajectory):
+        trajectory = trajectory(chain)
+    out = Path(out or args.out or default_out(command))
+    bar = ProgressBar(command)
+    with gimbal:
+        try:
+            result = run(trajectory, gimbal, chain, args.rate, out=out, config=cfg,
+                         observers=[o(gimbal) for o in observers], progress=bar,
+                         extra_summary=extra_summary)
+        finally:
+            bar.close()
+    print_summary(result)
+    return result
+
+
+def target_from_args(args, chain):
+    """The target orientation (x, y, z, w) of ``quatgimbal move``."""
+    from .. import quaternion as quat
+
+    if args.euler is not None:
+        return quat.from_euler(args.seq, np.asarray(args.euler, float), degrees=True)
+    if args.quat is not None:
+        return quat.normalize(np.asarray(args.quat, float))
+    direction = np.asarray(args.look_at, float)
+    if not np.all(np.isfinite(direction)) or np.linalg.norm(direction) == 0:
+        raise ConfigError(f"--look-at: expected a non-zero direction, got {args.look_at}")
+    return chain.forward(chain.point(direction))
+
+
+def move(args):
+    from .. import trajectory as tr
+
+    def build(chain):
+        # Planned from the zero pose's orientation; the loop's approach joins it to the
+        # present pose, so the move itself always starts from rest at q0.
+        q1 = target_from_args(args, chain)
+        q0 = chain.forward(np.zeros(chain.n))
+        return tr.Move(q0, q1, _timing(args, q0, q1))
+
+    play(build, args, "move")
+    return 0
+
+
+def _timing(args, q0, q1):
+    from .. import quaternion as quat
+    from .. import trajectory as tr
+
+    rate, accel, jerk = (math.radians(x) for x in (args.max_rate, args.max_accel, args.max_jerk))
+    if args.timing in ("linear", "min_jerk"):
+        duration = args.duration
+        if duration is None:
+            angle = float(quat.angle_between(q0, q1))
+            duration = max(0.5, 1.875 * angle / rate)
+        return getattr(tr, args.timing)(duration)
+    if args.timing == "trapezoid":
+        return tr.trapezoid(rate, accel)
+    return tr.scurve(rate, accel, jerk)
+
+
+def run_file(args):
+    from .paths import project_path
+    from ..config import load_trajectory
+
+    path = project_path(args.trajectory)
+    play(lambda chain: load_trajectory(path, chain=chain), args, "run")
+    return 0
+
+
+def view(args):
+    from .paths import project_path
+
+    cfg = config_module.load(project_path(args.config))
+    if cfg.backend.kind != "sim":
+        raise ConfigError(f"{cfg.path}: the viewer shows the MuJoCo model; use a sim config")
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise BackendError("no display here (DISPLAY is not set): the interactive viewer needs one; "
+                           "`quatgimbal demo` renders a video off screen instead")
+    from ..sim.backend import SimGimbal
+
+    with SimGimbal(cfg, realtime=True, viewer=True) as gimbal:
+        print("viewer open: the gimbal holds its pose in real time; close the window to quit")
+        while gimbal.viewer_running:
+            gimbal.wait_until(gimbal.now() + 0.02)
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``move``, ``run`` and ``view`` to the subcommands ``sub``."""
+    p = sub.add_parser("move", help="move to one orientation (Euler degrees, quaternion or look-at)")
+    target = p.add_mutually_exclusive_group(required=True)
+    target.add_argument("--euler", nargs=3, type=float, metavar=("A", "B", "C"),
+                        help="Euler angles in degrees, in the order of --seq")
+    target.add_argument("--quat", nargs=4, type=float, metavar=("X", "Y", "Z", "W"),
+                        help="quaternion, scalar last (x y z w)")
+    target.add_argument("--look-at", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                        help="direction to point the camera at, base frame (x fwd, y left, z up)")
+    p.add_argument("--seq", default="ZYX", help="Euler sequence for --euler (default ZYX = yaw, pitch, roll)")
+    p.add_argument("--timing", default="min_jerk", choices=("linear", "min_jerk", "trapezoid", "scurve"))
+    p.add_argument("--duration", type=float, help="move duration in s (linear, min_jerk; default from limits)")
+    p.add_argument("--max-rate", type=float, default=90.0, help="deg/s for trapezoid/scurve (default 90)")
+    p.add_argument("--max-accel", type=float, default=360.0, help="deg/s^2 (default 360)")
+    p.add_argument("--max-jerk", type=float, default=3600.0, help="deg/s^3 for scurve (default 3600)")
+    add_run_options(p, "move")
+    p.set_defaults(func=move)
+
+    p = sub.add_parser("run", help="play a trajectory file (TOML, see configs/trajectories/)")
+    p.add_argument("trajectory", help="trajectory TOML file")
+    add_run_options(p, "run")
+    p.set_defaults(func=run_file)
+
+    p = sub.add_parser("view", help="open the interactive MuJoCo viewer (needs a display)")
+    add_config(p)
+    p.set_defaults(func=view)

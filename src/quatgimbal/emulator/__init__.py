@@ -1,0 +1,26 @@
+"""Dynamixel Protocol 2.0 emulator: the servo side, byte-exact servos on a pseudo-terminal.
+
+``Emulator(ids=[1, 2], model="XM430-W350")`` opens a pty whose ``port_path`` the real
+``dynamixel_sdk`` (or any Protocol 2.0 program) opens like a USB adapter.
+
+* :mod:`.server` — the emulated bus (:class:`EmulatedBus`), the pty transport and wire
+  timing (:class:`Emulator`), fault injection (:class:`FaultOptions`), ``run_emulator``;
+* :mod:`.servo` — one servo's control table and instruction semantics;
+* :mod:`.plant` — what turns the shaft (an ideal profile, or the servo model);
+* :mod:`.twin` — the digital twin: the MuJoCo gimbal as the servos' shafts;
+* :mod:`.process` — the emulator in a child process (:class:`EmulatorProcess`).
+
+Packets and control tables come from the host side's :mod:`quatgimbal.dynamixel.protocol`
+and :mod:`quatgimbal.dynamixel.control_table` (the one home of both). Importing this
+package does not import ``dynamixel_sdk``: the emulator is the other end.
+"""
+
+from .plant import IdealProfilePlant, Plant, PlantState, ServoModelPlant
+from .process import EmulatorProcess
+from .server import EmulatedBus, Emulator, FaultOptions, ManualClock, parse_fault_spec, run_emulator
+from .servo import EmulatedServo
+
+__all__ = [
+    "EmulatedBus", "EmulatedServo", "Emulator", "EmulatorProcess", "FaultOptions", "IdealProfilePlant",
+    "ManualClock", "Plant", "PlantState", "ServoModelPlant", "parse_fault_spec", "run_emulator",
+]

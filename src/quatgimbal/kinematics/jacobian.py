@@ -1,0 +1,107 @@
+"""Jacobians of a gimbal chain: angular velocity <-> joint rates, and the distance to gimbal lock.
+
+Angular velocities in the base frame (rad/s), joint rates in rad/s, angles in rad.
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+
+from .. import quaternion as Q
+from ..errors import SingularityError
+
+class Rates:
+    """The rate kinematics of :class:`~.chain.Chain` (a mixin on its axes)."""
+
+    def singularity_distance(self, angles) -> np.ndarray:
+        """How far (...) the pose ``angles`` (..., n) is from a singularity, in [0, 1].
+
+        ``|det[a1, a2', x']|`` with the joint axes and, for 3-axis chains, x' = the inner
+        axis, for 2-axis chains x' = the forward axis, all as unit vectors in the base
+        frame. 1 for mutually orthogonal vectors, 0 at gimbal lock (outer and inner axis,
+        or outer axis and pointing direction, aligned) where the two solutions meet. It
+        depends on the middle angle only: ``|cos θ2|`` for Z-X-Y gimbals and pan-tilts.
+        For 3-axis chains it is the product of the Jacobian's singular values.
+        """
+        angles = self._as_angles(angles)
+        return np.abs(self._aim.jacobian_det(angles[..., 1]))
+
+    def jacobian(self, angles) -> np.ndarray:
+        """(..., 3, n): column i is joint i's unit axis in the base frame, so that the
+        payload's angular velocity (base frame, rad/s) is ``jacobian(angles) @ rates``."""
+        angles = self._as_angles(angles)
+        thetas = angles.tolist() if angles.ndim == 1 else [angles[..., i] for i in range(self.n)]
+        cols = [np.broadcast_to(self.axes[0], angles.shape[:-1] + (3,))]
+        q = Q.from_axis_angle(self.axes[0], thetas[0])
+        cols.append(Q.rotate(q, self.axes[1]))
+        if self.n == 3:
+            q = Q.multiply(q, Q.from_axis_angle(self.axes[1], thetas[1]))
+            cols.append(Q.rotate(q, self.axes[2]))
+        return np.stack(cols, axis=-1)
+
+    def angular_velocity(self, angles, rates) -> np.ndarray:
+        """Payload angular velocity (..., 3) in the base frame (rad/s) for joint rates (..., n)."""
+        rates = self._as_batch(rates, self.n, "rates")
+        return np.einsum("...ij,...j->...i", self.jacobian(angles), rates)
+
+    def joint_rates(self, angles, omega, least_squares: bool = False, damping: float = 0.05,
+                    singular_tol: float = 1e-6) -> np.ndarray:
+        """Joint rates (..., n) rad/s making the payload angular velocity ``omega`` (..., 3)
+        (base frame, rad/s) at ``angles`` (..., n).
+
+        3-axis: solves ``jacobian(angles) @ rates = omega`` exactly. 2-axis: the gimbal
+        cannot twist about its forward axis, so this is least squares by nature: the rates
+        that move the forward axis as ``omega`` would (the component of ``omega`` along
+        the forward axis is dropped; exact whenever ``omega`` is reachable).
+
+        Where ``singularity_distance(angles) < singular_tol`` the answer does not exist or
+        is unbounded: ``SingularityError``, unless ``least_squares=True``, which returns
+        damped least squares ``Σ σᵢ/(σᵢ² + λᵢ²) vᵢ uᵢᵀ omega`` over the singular values σᵢ
+        of the (projected) Jacobian, with ``λᵢ² = max(damping² − σᵢ², 0)``: exact where
+        every σᵢ ≥ ``damping``, continuous, and each rate component bounded by
+        ``|omega| / damping`` near the singularity (the unreachable part of ``omega`` is
+        dropped rather than amplified).
+        """
+        angles = self._as_angles(angles)
+        omega = self._as_batch(omega, 3, "omega")
+        jac = self.jacobian(angles)
+        if self.n == 3 and angles.ndim == 1 and omega.ndim == 1:
+            rates = _solve3_well_conditioned(jac, omega, max(singular_tol, 3.0 * damping if least_squares else 0.0))
+            if rates is not None:
+                return rates
+        if not least_squares:
+            dist = np.broadcast_to(self.singularity_distance(angles), np.broadcast_shapes(
+                angles.shape[:-1], omega.shape[:-1]))
+            bad = np.flatnonzero(dist.reshape(-1) < singular_tol)
+            if bad.size:
+                raise SingularityError(self._singular_message(angles, dist, bad[0], singular_tol))
+        if self.n == 2:
+            d = self.forward_direction(angles)
+            jac = jac - d[..., :, None] * np.einsum("...i,...ij->...j", d, jac)[..., None, :]
+        u, s, vt = np.linalg.svd(jac, full_matrices=False)
+        lam2 = np.maximum(damping * damping - s * s, 0.0) if least_squares else 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gain = np.where(s > 0.0, s / (s * s + lam2), 0.0)
+        coords = np.einsum("...ij,...i->...j", u, omega) * gain
+        return np.einsum("...ji,...j->...i", vt, coords)
+
+
+def _solve3_well_conditioned(jac, omega, min_det: float):
+    """Cramer's rule for one 3x3 Jacobian whose |det| >= ``min_det``, else None.
+
+    The columns are unit vectors, so the largest singular value is at most sqrt(3) and
+    the smallest at least |det| / 3: with ``min_det = 3 * damping`` every singular value
+    is >= damping and the damped least-squares answer is the exact one. (The single-call
+    fast path of ``joint_rates``: no SVD.)
+    """
+    (a, b, c), (d, e, f), (g, h, i) = jac.tolist()
+    co0, co1, co2 = e * i - f * h, f * g - d * i, d * h - e * g
+    det = a * co0 + b * co1 + c * co2
+    if not abs(det) >= min_det:
+        return None
+    x, y, z = omega.tolist()
+    return np.array((
+        (x * co0 + y * (c * h - b * i) + z * (b * f - c * e)) / det,
+        (x * co1 + y * (a * i - c * g) + z * (c * d - a * f)) / det,
+        (x * co2 + y * (b * g - a * h) + z * (a * e - b * d)) / det))
