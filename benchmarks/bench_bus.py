@@ -190,7 +190,7 @@ def measure(baud: int, fast: bool, wire_timing: bool, cfg) -> tuple[dict, dict, 
 def emulator_processing_s(fast: bool) -> float:
     """Median time the emulator's Python takes to handle one loop's two packets (no I/O)."""
     from quatgimbal.emulator import EmulatedServo
-    from quatgimbal.emulator.server import EmulatedBus
+    from quatgimbal.emulator.bus import EmulatedBus
     from quatgimbal.dynamixel.protocol import Instruction, build_instruction
 
     bus = EmulatedBus([EmulatedServo("XM430-W350", i, baud=1_000_000, now=time.monotonic()) for i in IDS])

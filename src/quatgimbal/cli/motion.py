@@ -90,7 +90,7 @@ def _timing(args, q0, q1):
         duration = args.duration
         if duration is None:
             angle = float(quat.angle_between(q0, q1))
-            duration = max(0.5, 1.875 * angle / rate)
+            duration = max(0.5, tr.min_jerk_duration(angle, rate))
         return getattr(tr, args.timing)(duration)
     if args.timing == "trapezoid":
         return tr.trapezoid(rate, accel)

@@ -36,7 +36,8 @@ def emulate(args):
                           silenced_ids=tuple(args.silence),
                           hardware_errors=tuple(parse_fault_spec(s) for s in args.fault),
                           close_after_s=args.close_after)
-    common = dict(link=args.link, wire_timing=not args.no_wire_timing, seed=args.seed, faults=faults)
+    common = dict(link=args.link, wire_timing=not args.no_wire_timing, seed=args.seed, faults=faults,
+                  print_fn=_print_flushed)
     if args.config:
         if args.ids:
             raise ConfigError("emulate: give either --config (a gimbal) or --ids (free servos), not both")
@@ -88,3 +89,7 @@ def register(sub) -> None:
     p.add_argument("--port", help="serial port (overrides the config's)")
     p.add_argument("--all", action="store_true", help="reboot every configured servo")
     p.set_defaults(func=reboot)
+
+
+def _print_flushed(line: str) -> None:
+    print(line, flush=True)

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import QuatgimbalError
+from ..trajectory.timing import min_jerk_duration
 from .record import RunRecord
 
 MISSED_FRACTION = 0.5  # a tick that starts later than half a period is a missed deadline
@@ -52,8 +53,7 @@ def approach_plan(start, goal, rate: float):
     speed is ``rate`` (rad/s). Returns (duration, f) with f(t) -> (angles, rates)."""
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     delta = goal - start
-    # The min-jerk profile peaks at 15/8 of the mean speed.
-    duration = float(np.max(np.abs(delta))) * 15.0 / 8.0 / rate if rate > 0 else 0.0
+    duration = min_jerk_duration(float(np.max(np.abs(delta))), rate)
 
     def at(t: float):
         if duration <= 0.0 or t >= duration:

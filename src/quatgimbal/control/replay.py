@@ -64,8 +64,6 @@ from ..errors import LogFormatError, ReachabilityError
 #: inverse kinematics may switch to the far solution inside the limits only within this
 #: step (rad) of the previous command; beyond it the clip policy clamps (as joint_trajectory)
 MAX_JUMP = 0.5
-#: planning samples per sequentially solved one in the continuous joint path
-COARSE_STRIDE = 10
 #: halvings of the scale factor's interval
 SCALE_BISECTIONS = 14
 #: retries (each 2% smaller) when the scaled spline leaves the reach between its knots
@@ -219,18 +217,12 @@ def free_chain(chain):
 
 
 def continuous_angles(chain, qs, near=None) -> np.ndarray:
-    """Joint angles (N, n) for orientations ``qs`` (N, 4), continuous along the sequence:
-    every ``COARSE_STRIDE``-th sample nearest the previous one, the rest in one batch
-    nearest the line between those (the two solutions of a 3-axis gimbal are far apart)."""
-    coarse = np.unique(np.append(np.arange(0, len(qs), COARSE_STRIDE), len(qs) - 1))
-    prev = np.zeros(chain.n) if near is None else np.asarray(near, dtype=float)
-    rows = []
-    for k in coarse:
-        prev = chain.inverse(qs[k], near=prev)
-        rows.append(prev)
-    rows = np.array(rows)
-    guess = np.stack([np.interp(np.arange(len(qs)), coarse, rows[:, j]) for j in range(chain.n)], axis=1)
-    return chain.inverse(qs, near=guess)
+    """Joint angles (N, n) for orientations ``qs`` (N, 4), continuous along the sequence
+    (:func:`quatgimbal.trajectory.joint.continuous_inverse`, starting nearest ``near``,
+    default the zero pose)."""
+    from ..trajectory.joint import continuous_inverse
+
+    return continuous_inverse(chain, qs, np.zeros(chain.n) if near is None else near)
 
 
 def needs(chain, t, qs) -> LimitsReport:
@@ -245,6 +237,16 @@ def needs(chain, t, qs) -> LimitsReport:
         limits_deg=[[float(deg(lo)), float(deg(hi))] for lo, hi in chain.limits],
         peak_rate_dps=[float(deg(r)) for r in np.abs(rates).max(axis=0)],
         max_rate_dps=[float(deg(v)) for v in chain.max_rates], samples=len(t))
+
+
+def limit_step(prev, goal, step):
+    """``goal`` (rad) with each joint's change from ``prev`` held to ``step`` (rad per tick).
+    Returns ``(angles, limited)``, ``limited`` a bool per joint."""
+    delta = goal - prev
+    limited = np.abs(delta) > step
+    if limited.any():
+        return prev + np.minimum(np.maximum(delta, -step), step), limited
+    return goal, limited
 
 
 def clip_path(chain, qs, rate_hz: float, near=None):
@@ -262,11 +264,7 @@ def clip_path(chain, qs, rate_hz: float, near=None):
         if report:
             clamped[k] = report.mask
         if k:
-            delta = a - prev
-            over = np.abs(delta) > step
-            if over.any():
-                a = prev + np.clip(delta, -step, step)
-                limited[k] = over
+            a, limited[k] = limit_step(prev, a, step)
         angles[k] = prev = a
     return angles, clamped, limited
 

@@ -54,6 +54,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import BackendError, ConfigError, QuatgimbalError, ReachabilityError
+from .replay import MAX_JUMP, limit_step
 
 #: s: time constant of the heading follow in ``level`` mode (critically damped)
 HEADING_TAU = 0.3
@@ -167,11 +168,11 @@ class BaseRun:
 
 def approach_move(base_path, approach_rate: float):
     """The base's smooth move from rest (identity) to the path's first attitude."""
-    from ..trajectory import Move, min_jerk
+    from ..trajectory import Move, min_jerk, min_jerk_duration
 
     q0 = base_path.at(0.0)[0]
     angle = float(quat.angle_between(quat.identity(), q0))
-    return Move(quat.identity(), q0, min_jerk(max(MIN_APPROACH, angle * 15.0 / 8.0 / approach_rate)))
+    return Move(quat.identity(), q0, min_jerk(max(MIN_APPROACH, min_jerk_duration(angle, approach_rate))))
 
 
 def run_base(gimbal, chain, base_path, rate_hz: float = 200.0, *, stabilize: str = "level", hold: bool = False,
@@ -287,8 +288,6 @@ class _JointCommand:
     base read by the IMU, nearest the last goal, within the limits."""
 
     def __init__(self, chain, period: float, lead: float, policy: str):
-        from .replay import MAX_JUMP
-
         self.chain, self.lead, self.clamp, self.max_jump = chain, lead, policy == "clip", MAX_JUMP
         self.lo, self.hi = chain.limits[:, 0].copy(), chain.limits[:, 1].copy()
         self.vmax = np.asarray(chain.max_rates, dtype=float)
@@ -308,11 +307,8 @@ class _JointCommand:
             clamped = False
         rates = np.minimum(np.maximum(chain.joint_rates(angles, w_rel, least_squares=True), -self.vmax), self.vmax)
         goal = np.minimum(np.maximum(angles + rates * self.lead, self.lo), self.hi)
-        delta = goal - last
-        limited = bool((np.abs(delta) > self.step).any())
-        if limited:
-            goal = last + np.minimum(np.maximum(delta, -self.step), self.step)
-        return goal, rates, clamped, limited
+        goal, limited = limit_step(last, goal, self.step)
+        return goal, rates, clamped, bool(limited.any())
 
 
 def _hold(gimbal) -> None:

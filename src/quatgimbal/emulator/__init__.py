@@ -3,8 +3,9 @@
 ``Emulator(ids=[1, 2], model="XM430-W350")`` opens a pty whose ``port_path`` the real
 ``dynamixel_sdk`` (or any Protocol 2.0 program) opens like a USB adapter.
 
-* :mod:`.server` — the emulated bus (:class:`EmulatedBus`), the pty transport and wire
-  timing (:class:`Emulator`), fault injection (:class:`FaultOptions`), ``run_emulator``;
+* :mod:`.bus` — the emulated bus (:class:`EmulatedBus`): instruction packets in, replies out;
+* :mod:`.server` — the pty transport and wire timing (:class:`Emulator`), ``run_emulator``;
+* :mod:`.faults` — fault injection (:class:`FaultOptions`, ``parse_fault_spec``);
 * :mod:`.servo` — one servo's control table and instruction semantics;
 * :mod:`.plant` — what turns the shaft (an ideal profile, or the servo model);
 * :mod:`.twin` — the digital twin: the MuJoCo gimbal as the servos' shafts;
@@ -17,7 +18,9 @@ package does not import ``dynamixel_sdk``: the emulator is the other end.
 
 from .plant import IdealProfilePlant, Plant, PlantState, ServoModelPlant
 from .process import EmulatorProcess
-from .server import EmulatedBus, Emulator, FaultOptions, ManualClock, parse_fault_spec, run_emulator
+from .bus import EmulatedBus, ManualClock
+from .faults import FaultOptions, parse_fault_spec
+from .server import Emulator, run_emulator
 from .servo import EmulatedServo
 
 __all__ = [

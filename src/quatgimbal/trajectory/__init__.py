@@ -33,10 +33,12 @@ from .retarget import Retarget, retarget
 from .sampled import SampledOrientation, sampled_joint_trajectory
 from .sequence import Sequence
 from .spline import Waypoints
-from .timing import Profile, TimingLaw, linear, min_jerk, scurve, trapezoid
+from .timing import (MIN_JERK_PEAK_RATIO, Profile, TimingLaw, linear, min_jerk, min_jerk_duration, scurve,
+                     trapezoid)
 
 __all__ = [
-    "Trajectory", "Profile", "TimingLaw", "linear", "min_jerk", "trapezoid", "scurve", "Move",
+    "Trajectory", "Profile", "TimingLaw", "linear", "min_jerk", "min_jerk_duration", "MIN_JERK_PEAK_RATIO",
+    "trapezoid", "scurve", "Move",
     "Waypoints", "Sequence", "Retarget", "retarget", "JointTrajectory", "TimeScaling", "SlowRegion",
     "joint_trajectory", "parse_trajectory", "SampledOrientation", "sampled_joint_trajectory",
 ]

@@ -326,25 +326,38 @@ def _solve(chain, q, near, tau):
     raise ReachabilityError(f"joint_trajectory: at t = {where:.4f} s of the trajectory: {error}") from None
 
 
+def continuous_inverse(chain, qs, near=None, *, solve=None) -> np.ndarray:
+    """Joint angles (N, n) for orientations ``qs`` (N, 4), continuous along the sequence.
+
+    Every ``_COARSE_STRIDE``-th sample is solved one by one, each nearest the previous (the
+    continuity; the first nearest ``near``), then all samples at once, each nearest the
+    line between its coarse neighbours (the two solutions of a 3-axis gimbal are >= 180°
+    apart in the outer joint, so that guess is unambiguous). ``solve(q, near, index)``
+    solves one sample (index an int) or a batch (index an array); default
+    ``chain.inverse(q, near=near)``.
+    """
+    if solve is None:
+        def solve(q, guess, _index):
+            return chain.inverse(q, near=guess)
+    coarse = np.unique(np.append(np.arange(0, len(qs), _COARSE_STRIDE), len(qs) - 1))
+    prev = None if near is None else np.asarray(near, dtype=float)
+    rows = []
+    for k in coarse:
+        prev = solve(qs[k], prev, int(k))
+        rows.append(prev)
+    rows = np.array(rows)
+    index = np.arange(len(qs))
+    guess = np.stack([np.interp(index, coarse, rows[:, j]) for j in range(rows.shape[1])], axis=1)
+    return solve(qs, guess, index)
+
+
 def _plan_path(traj: Trajectory, chain, plan_rate: float, near):
     """Planning grid τ (M+1,) and joint angles (M+1, n), continuous, refined where fast."""
     T = traj.duration
     # at least 3 points (second-order differences); a zero-length trajectory is [0, 0]
     tau = np.linspace(0.0, T, max(2, int(math.ceil(T * plan_rate))) + 1 if T > 0.0 else 2)
     qs = traj.at(tau)[0]
-    # Solve every _COARSE_STRIDE-th sample one by one, each nearest the previous (the
-    # continuity), then all samples at once, each nearest the line between its coarse
-    # neighbours (the two solutions of a 3-axis gimbal are >= 180° apart in the outer
-    # joint, so that guess is unambiguous); the bisection below checks the result.
-    coarse = np.unique(np.append(np.arange(0, len(tau), _COARSE_STRIDE), len(tau) - 1))
-    prev = None if near is None else np.asarray(near, dtype=float)
-    rows = []
-    for k in coarse:
-        prev = _solve(chain, qs[k], prev, float(tau[k]))
-        rows.append(prev)
-    rows = np.array(rows)
-    guess = np.stack([np.interp(tau, tau[coarse], rows[:, j]) for j in range(rows.shape[1])], axis=1)
-    angles = _solve(chain, qs, guess, tau)
+    angles = continuous_inverse(chain, qs, near, solve=lambda q, guess, k: _solve(chain, q, guess, tau[k]))
     for _ in range(MAX_BISECTIONS):
         steps = np.abs(np.diff(angles, axis=0)).max(axis=1)
         wide = np.flatnonzero(steps > MAX_PLAN_STEP)

@@ -231,6 +231,16 @@ def min_jerk(duration: float) -> TimingLaw:
     return _duration_law("min_jerk", duration)
 
 
+#: peak speed of the minimum-jerk profile over its mean speed: max of 30u²(1-u)² = 15/8
+MIN_JERK_PEAK_RATIO = 15.0 / 8.0
+
+
+def min_jerk_duration(distance: float, peak_rate: float) -> float:
+    """The duration (s) of a minimum-jerk move over ``distance`` (rad) whose peak speed is
+    ``peak_rate`` (rad/s); 0 for a rate of 0 or less (no limit: an instant move)."""
+    return abs(distance) * MIN_JERK_PEAK_RATIO / peak_rate if peak_rate > 0.0 else 0.0
+
+
 def trapezoid(max_rate: float, max_accel: float) -> TimingLaw:
     """Time-optimal law for |ṡ| <= ``max_rate`` (rad/s) and |s̈| <= ``max_accel`` (rad/s²)."""
     return TimingLaw("trapezoid", max_rate=_check_positive("max_rate", max_rate),
