@@ -253,6 +253,17 @@ def _approach(value: float, target: float, max_change: float) -> float:
     return value + math.copysign(max_change, target - value)
 
 
+#: Velocity Control Mode in a position model: a profile toward a goal this far away
+VELOCITY_MODE_FAR_TICKS = TICKS_PER_REV * 4096
+
+
+def velocity_mode_goal(here_ticks: float, goal_velocity: int) -> float:
+    """The far goal (ticks) that emulates Velocity Control Mode from ``here_ticks``: a
+    profile at ``|goal_velocity|`` toward it that never ends (a mechanical stop may end
+    the motion)."""
+    return here_ticks + math.copysign(VELOCITY_MODE_FAR_TICKS, goal_velocity)
+
+
 class ServoModelPlant:
     """The project's :class:`~quatgimbal.servo.model.ServoModel` as a plant.
 
@@ -260,8 +271,6 @@ class ServoModelPlant:
     4096 turns away at ``|Goal Velocity|``. ``servo_model_options`` go to ``ServoModel``
     (e.g. ``load_inertia``, ``load_torque``, ``plant_step``).
     """
-
-    _FAR_TICKS = TICKS_PER_REV * 4096
 
     def __init__(self, spec: ModelSpec, position_ticks: float = 2048.0, t: float = 0.0, **servo_model_options):
         from ..servo import ServoModel, ServoSettings, with_profile  # noqa: PLC0415 (optional piece)
@@ -304,9 +313,8 @@ class ServoModelPlant:
         if goal_velocity == 0:
             self.stop(t)
             return
-        here = self.model.profile_at(t)[0]
-        far = here + math.copysign(self._FAR_TICKS, goal_velocity)
-        self.set_goal(far, abs(goal_velocity), profile_acceleration, time_based=False, t=t)
+        self.set_goal(velocity_mode_goal(self.model.profile_at(t)[0], goal_velocity), abs(goal_velocity),
+                      profile_acceleration, time_based=False, t=t)
 
     def stop(self, t: float) -> None:
         self.model.advance_to(t)

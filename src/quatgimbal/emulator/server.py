@@ -101,7 +101,9 @@ class Emulator:
         self._last_idle_update = 0.0
         self._close_after_s: float | None = None
         self._close_timer: threading.Timer | None = None
-        self.stats = {"replies_sent": 0, "replies_dropped": 0, "replies_corrupted": 0, "bytes_in": 0}
+        self.stats = {"replies_sent": 0, "replies_dropped": 0, "replies_corrupted": 0, "bytes_in": 0,
+                      "internal_errors": 0}
+        self._report: Callable[[str], None] = lambda line: None
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -238,6 +240,7 @@ class Emulator:
             print_fn(f"link: {self.link}")
         ids = ", ".join(f"{s.id} ({s.spec.name}, {s.baud} baud)" for s in self.servos)
         print_fn(f"servos: {ids}")
+        self._report = print_fn
         self._arm_close_timer()
         try:
             self._serve()
@@ -301,7 +304,13 @@ class Emulator:
         with self._lock:
             self.stats["bytes_in"] += len(data)
             baud = self.current_baud
-            results = self.bus.feed(data, baud, now=None, wall_time=received)
+            try:
+                results = self.bus.feed(data, baud, now=None, wall_time=received)
+            except Exception as exc:  # noqa: BLE001 (a bug in a plant must not take the port away)
+                self.stats["internal_errors"] += 1
+                self._report(f"emulator: internal error while handling {data[:16].hex(' ')}...: "
+                             f"{type(exc).__name__}: {exc}; no reply sent, still serving (please report it)")
+                return
             schedule = []
             line_free = received
             for packet, replies in results:

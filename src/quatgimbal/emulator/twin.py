@@ -19,7 +19,7 @@ import dataclasses
 from pathlib import Path
 
 from ..errors import ConfigError
-from .plant import TICKS_PER_RAD, PlantState
+from .plant import TICKS_PER_RAD, PlantState, velocity_mode_goal
 
 
 def twin_sim_config(cfg):
@@ -99,8 +99,15 @@ class TwinPlant:
         self.twin.sim.servo_goal(self.index, round(goal_ticks), settings)
 
     def set_velocity_goal(self, goal_velocity: int, profile_acceleration: int, *, t: float) -> None:
-        raise ConfigError("the MuJoCo twin models Position Control Mode only; emulate free servos "
-                          "(--ids) for velocity mode")
+        """Velocity Control Mode as the servo model has it (``velocity_mode_goal``): the joint
+        turns at ``|goal_velocity|`` until Goal Velocity 0 or its stop in the MuJoCo model."""
+        if goal_velocity == 0:
+            self.stop(t)
+            return
+        self.advance_to(t)
+        here = self.servo.profile_at(self.twin.sim.now())[0]
+        self.set_goal(velocity_mode_goal(here, goal_velocity), abs(goal_velocity), profile_acceleration,
+                      time_based=False, t=t)
 
     def stop(self, t: float) -> None:
         self.reset(0.0, t)
