@@ -118,3 +118,21 @@ def test_ctrl_c_stops_cleanly_with_the_record_closed(tmp_path):
     rows = (out / "run.csv").read_text().splitlines()
     assert summary["ticks_recorded"] == len(rows) - 1 >= 99  # the test waited for 100 lines
     assert all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
+
+
+def test_config_by_shipped_name_and_configs_copy(capsys, tmp_path):
+    assert main(["configs"]) == 0
+    listing = capsys.readouterr().out
+    assert "sim-3axis" in listing and "quaternions" in listing and "pan_tilt_xl430" in listing
+    dest = tmp_path / "mine.toml"
+    assert main(["configs", "copy", "sim-3axis", str(dest)]) == 0
+    assert dest.read_text() == (ROOT / "configs" / "sim-3axis.toml").read_text()
+    capsys.readouterr()
+    assert main(["configs", "copy", "sim-3axis", str(dest)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main(["configs", "copy", "nothing-of-that-name", str(dest)]) == 2
+    assert "no shipped config or trajectory 'nothing-of-that-name'" in capsys.readouterr().err
+    assert main(["run", "quaternions", "--config", "sim-pan-tilt", "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "summary.json").exists()
+    assert main(["move", "--euler", "1", "0", "0", "--config", "sim-9axis"]) == 2
+    assert "no shipped config of that name (shipped: dxl-3axis-xm430" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """Gimbal config files: every shipped one loads; every mistake names the file and key path."""
 
 import math
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -134,9 +135,24 @@ def test_missing_file(tmp_path):
 
 
 def test_missing_sim_model_names_the_resolved_path(tmp_path):
-    path = edited(tmp_path, 'model = "../sim/gimbal3_xm430/scene.xml"', 'model = "missing.xml"',
+    path = edited(tmp_path, 'model = "gimbal3_xm430"', 'model = "missing.xml"',
                   source=ROOT / "configs/sim-3axis.toml")
     assert_config_error(path, "backend.model", re.escape(str(tmp_path / "missing.xml")) + " does not exist")
+
+
+def test_a_model_is_a_shipped_name_or_a_path_relative_to_the_config(tmp_path):
+    scene = ROOT / "sim" / "gimbal3_xm430" / "scene.xml"
+    shipped = config.load(ROOT / "configs/sim-3axis.toml")  # names its model: a copy anywhere works
+    assert shipped.backend.model == scene.resolve()
+    copied = tmp_path / "elsewhere" / "mine.toml"
+    copied.parent.mkdir()
+    copied.write_text((ROOT / "configs/dxl-3axis-xm430.toml").read_text())
+    assert config.load(copied).backend.twin_model == scene.resolve()
+    relative = edited(tmp_path, 'model = "gimbal3_xm430"', f'model = "{os.path.relpath(scene, tmp_path)}"',
+                      source=ROOT / "configs/sim-3axis.toml")
+    assert config.load(relative).backend.model == scene.resolve()
+    unknown = edited(tmp_path, 'model = "gimbal3_xm430"', 'model = "gimbal9"', source=ROOT / "configs/sim-3axis.toml")
+    assert_config_error(unknown, "backend.model", r"no shipped model 'gimbal9' \(shipped: gimbal3_xm430, pan_tilt_xl430\)")
 
 
 def test_pan_tilt_forward_axis_along_the_tilt_axis(tmp_path):

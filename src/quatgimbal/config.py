@@ -87,7 +87,8 @@ class PayloadConfig:
 class BackendConfig:
     """Which backend drives the gimbal and how.
 
-    sim: ``model`` is the MJCF scene (resolved path), ``timestep`` the physics step (s),
+    sim: ``model`` is the MJCF scene (resolved path; the file may name a shipped model,
+    ``"gimbal3_xm430"``, or a path relative to itself), ``timestep`` the physics step (s),
     ``latency`` an optional bus latency (s) applied to commands, ``realtime`` paces the
     simulation to the wall clock. dynamixel: ``port``, ``baud`` (bit/s),
     ``latency_timer_ms`` (the SDK's and the USB adapter's), ``retries`` per transaction,
@@ -166,7 +167,7 @@ def read_toml(path: Path, missing_hint: str) -> dict:
 def load(path) -> GimbalConfig:
     """Load and check a gimbal config file; units converted to radians and seconds."""
     path = Path(path)
-    return parse(read_toml(path, "no such config file (the shipped ones are in configs/)"), path)
+    return parse(read_toml(path, "no such config file (`quatgimbal configs` lists the shipped ones)"), path)
 
 
 def parse(data: dict, path: Path) -> GimbalConfig:
@@ -203,14 +204,29 @@ def _backend(t: Table, path: Path) -> BackendConfig:
             bus_watchdog_ms=t.get("bus_watchdog_ms", int, 0, check=_watchdog),
             fast_read=t.get("fast_read", str, "auto", check=one_of("auto", "on", "off")),
             # checked when the emulator uses it: real servos do not need the MuJoCo model
-            twin_model=(path.parent / t.get("twin_model", str)).resolve() if "twin_model" in t.data else None)
+            twin_model=_model_file(t, "twin_model", path) if "twin_model" in t.data else None)
     t.finish()
     return cfg
 
 
+def _model_file(t: Table, name: str, path: Path) -> Path:
+    """The MJCF file key ``name`` names: a shipped model by name (``"gimbal3_xm430"``: its
+    ``scene.xml``), else a path relative to the config file (resolved, not checked)."""
+    from . import shipped
+
+    text = t.get(name, str)
+    if shipped.looks_like_name(text):
+        models = shipped.models()
+        if text not in models:
+            t.fail(f"no shipped model {text!r} (shipped: {', '.join(models) or 'none'}); name one of them or "
+                   f"give the path of an MJCF file relative to the config file", name)
+        return models[text]
+    return (path.parent / text).resolve()
+
+
 def _mjcf(t: Table, name: str, path: Path) -> Path:
-    """An MJCF file named by key ``name``, relative to the config file."""
-    model_path = (path.parent / t.get(name, str)).resolve()
+    """An existing MJCF file named by key ``name`` (see :func:`_model_file`)."""
+    model_path = _model_file(t, name, path)
     if not model_path.is_file():
         t.fail(f"MJCF file {model_path} does not exist (the path is relative to the config file)", name)
     return model_path

@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 from .options import add_config
-from .paths import project_path
+from . import paths
 
 DEMO_TRAJECTORY = "configs/trajectories/demo.toml"
 VIDEO_FPS = 20
@@ -28,7 +28,7 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: the demo runs on the simulator; pass a config with backend.kind = 'sim'")
     chain = Chain.from_config(cfg)
-    trajectory = load_trajectory(project_path(DEMO_TRAJECTORY), chain=chain)
+    trajectory = load_trajectory(paths.trajectory_path(DEMO_TRAJECTORY), chain=chain)
     if out.exists():
         shutil.rmtree(out)
     bar = ProgressBar("demo")
@@ -58,7 +58,7 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
 
 
 def _demo_command(args) -> int:
-    return run_demo(config_path=project_path(args.config), out=Path(args.out), rate_hz=args.rate,
+    return run_demo(config_path=paths.config_path(args.config), out=Path(args.out), rate_hz=args.rate,
                     video=not args.no_video)
 
 

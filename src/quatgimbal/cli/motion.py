@@ -16,11 +16,11 @@ from .output import print_summary
 
 def open_for_run(args):
     """Load ``args.config`` and open its gimbal, applying --port / --realtime overrides."""
-    from .paths import project_path
+    from .paths import config_path
     from ..backends import open_gimbal
     from ..kinematics import Chain
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     options = {}
     if getattr(args, "port", None):
         if cfg.backend.kind != "dynamixel":
@@ -98,18 +98,18 @@ def _timing(args, q0, q1):
 
 
 def run_file(args):
-    from .paths import project_path
     from ..config import load_trajectory
+    from .paths import trajectory_path
 
-    path = project_path(args.trajectory)
+    path = trajectory_path(args.trajectory)
     play(lambda chain: load_trajectory(path, chain=chain), args, "run")
     return 0
 
 
 def view(args):
-    from .paths import project_path
+    from .paths import config_path
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: the viewer shows the MuJoCo model; use a sim config")
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

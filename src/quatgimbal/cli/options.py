@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-DEFAULT_CONFIG = "configs/sim-3axis.toml"
+DEFAULT_CONFIG = "sim-3axis"
 
 
 def add_config(p, default=DEFAULT_CONFIG) -> None:
     """``--config``: the gimbal config TOML."""
-    p.add_argument("--config", default=default, help=f"gimbal config TOML (default: {default})")
+    p.add_argument("--config", default=default,
+                   help=f"gimbal config: a TOML file or a shipped config's name (`quatgimbal configs` lists "
+                        f"them; default: {default})")
 
 
 def add_run_options(p, command: str, out_default: str | None = None) -> None:

@@ -12,7 +12,7 @@ from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
 from .options import add_run_options
-from .paths import default_out, project_path
+from .paths import config_path, default_out
 
 
 
@@ -51,7 +51,7 @@ def replay_command(args) -> int:
     """``quatgimbal replay`` (see the module doc and :mod:`quatgimbal.stabilize`)."""
     from .plot import plot_run
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     base_mode = args.mode == "base"
     policy = args.limits or ("clip" if base_mode else "slow")
     if args.video and cfg.backend.kind != "sim":

@@ -16,12 +16,12 @@ def scan(args):
 
 
 def reboot(args):
-    from .paths import project_path
+    from .paths import config_path
     from ..dynamixel.tools import format_reboot, reboot_faulted
 
     if args.config is None:
         raise ConfigError("reboot: --config is required (it names the servos, their IDs and the baud)")
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "dynamixel":
         raise ConfigError(f"{cfg.path}: reboot needs a Dynamixel config (backend.kind = 'dynamixel')")
     print(format_reboot(reboot_faulted(cfg, port=args.port, all=args.all)))
@@ -29,7 +29,7 @@ def reboot(args):
 
 
 def emulate(args):
-    from .paths import project_path
+    from .paths import config_path
     from ..emulator import FaultOptions, parse_fault_spec, run_emulator
 
     faults = FaultOptions(drop_fraction=args.drop, corrupt_fraction=args.corrupt, latency_s=args.latency,
@@ -43,7 +43,7 @@ def emulate(args):
             raise ConfigError("emulate: give either --config (a gimbal) or --ids (free servos), not both")
         from ..emulator.twin import twin_emulator_options
 
-        cfg = config_module.load(project_path(args.config))
+        cfg = config_module.load(config_path(args.config))
         ids, model, options = twin_emulator_options(cfg)
         run_emulator(ids, model, baud=args.baud or cfg.backend.baud, **common, **options)
         return 0

@@ -1,0 +1,85 @@
+"""The files quatgimbal ships: gimbal configs, example trajectories and MuJoCo models.
+
+In the source tree they are the top-level ``configs/`` and ``sim/`` folders; a built wheel
+carries copies of both inside the package (``quatgimbal/_data/``, made by ``setup.py``), so
+``pip install .`` or a wheel works from any folder. :func:`root` is whichever of the two
+this installation has; everything else names files by what they are:
+
+- a config by name: ``"sim-3axis"`` -> ``configs/sim-3axis.toml``;
+- a trajectory by name: ``"demo"`` -> ``configs/trajectories/demo.toml``;
+- a model by name: ``"gimbal3_xm430"`` -> ``sim/gimbal3_xm430/scene.xml``.
+
+Paths only: nothing here parses a file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import ConfigError
+
+_PACKAGE = Path(__file__).resolve().parent
+CONFIGS = "configs"
+TRAJECTORIES = "configs/trajectories"
+MODELS = "sim"
+MODEL_SCENE = "scene.xml"
+
+
+def root() -> Path:
+    """The folder holding ``configs/`` and ``sim/``: the package's ``_data`` (installed from a
+    wheel) or the source checkout (an editable install or a run from the source tree)."""
+    packaged = _PACKAGE / "_data"
+    if (packaged / CONFIGS).is_dir():
+        return packaged
+    return _PACKAGE.parents[1]
+
+
+def configs() -> dict[str, Path]:
+    """{name: path} of the shipped gimbal configs, sorted by name."""
+    return _listing(root() / CONFIGS, "*.toml")
+
+
+def trajectories() -> dict[str, Path]:
+    """{name: path} of the shipped example trajectories, sorted by name."""
+    return _listing(root() / TRAJECTORIES, "*.toml")
+
+
+def models() -> dict[str, Path]:
+    """{name: scene.xml path} of the shipped MuJoCo models, sorted by name."""
+    folder = root() / MODELS
+    return {p.parent.name: p for p in sorted(folder.glob(f"*/{MODEL_SCENE}"))} if folder.is_dir() else {}
+
+
+def _listing(folder: Path, pattern: str) -> dict[str, Path]:
+    return {p.stem: p for p in sorted(folder.glob(pattern))} if folder.is_dir() else {}
+
+
+def looks_like_name(text: str) -> bool:
+    """True for a bare name (``"sim-3axis"``, ``"gimbal3_xm430"``): no folder and no suffix."""
+    return "/" not in text and "\\" not in text and Path(text).suffix == ""
+
+
+def config_path(text: str) -> Path:
+    """The config file ``text`` names: an existing path as given, else a shipped config by
+    name (``"sim-3axis"``, also ``"sim-3axis.toml"`` or ``"configs/sim-3axis.toml"``).
+    Raises ConfigError listing the shipped names when it is neither."""
+    return _resolve(text, configs(), "config", "--config", "quatgimbal configs")
+
+
+def trajectory_path(text: str) -> Path:
+    """The trajectory file ``text`` names: an existing path, else a shipped trajectory by
+    name (``"demo"``, ``"demo.toml"``, ``"configs/trajectories/demo.toml"``)."""
+    return _resolve(text, trajectories(), "trajectory", "the trajectory", "quatgimbal configs")
+
+
+def _resolve(text: str, shipped: dict[str, Path], what: str, option: str, listing: str) -> Path:
+    path = Path(text)
+    if path.is_file():
+        return path
+    name = path.stem if path.suffix == ".toml" else path.name
+    legacy = path.parent.as_posix() in (".", CONFIGS, TRAJECTORIES)  # e.g. "configs/sim-3axis.toml"
+    if legacy and name in shipped:
+        return shipped[name]
+    names = ", ".join(shipped) or "none"
+    raise ConfigError(f"{text}: no such {what} file, and no shipped {what} of that name (shipped: {names}); "
+                      f"give a path or a shipped name as {option} (`{listing}` lists them)")
