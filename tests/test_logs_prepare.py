@@ -60,14 +60,14 @@ def test_sign_jumps_are_removed_before_interpolating():
 def test_gap_longer_than_the_threshold_is_held_then_jumps():
     t = [0.0, 0.1, 0.2, 2.0, 2.1]
     q = yaw([0.0, 0.1, 0.2, 1.0, 1.1])
-    out_t, out_q, report = prepare(make_log(t, q), rate_hz=10.0, gap_hold_s=0.5)
+    out_t, out_q, report = prepare(make_log(t, q), rate_hz=10.0, gap_hold_s=0.5, max_gap_s=5.0)
     assert report["gaps"] == [{"start_s": 0.2, "duration_s": pytest.approx(1.8)}]
     held = (out_t > 0.2) & (out_t < 2.0 - 1e-9)
     np.testing.assert_allclose(yaw_of(out_q[held]), 0.2, atol=1e-12)
     np.testing.assert_allclose(yaw_of(out_q[np.isclose(out_t, 2.0)]), 1.0, atol=1e-12)
     np.testing.assert_allclose(yaw_of(out_q[-1]), 1.1, atol=1e-12)
     # without a threshold the gap is swept through
-    _, swept, _ = prepare(make_log(t, q), rate_hz=10.0, gap_hold_s=math.inf)
+    _, swept, _ = prepare(make_log(t, q), rate_hz=10.0, gap_hold_s=math.inf, max_gap_s=5.0)
     assert yaw_of(swept[11]) == pytest.approx(0.2 + 0.8 * 0.9 / 1.8)
 
 

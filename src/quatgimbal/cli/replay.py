@@ -11,6 +11,7 @@ from .. import config as config_module
 from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
+from ..logs.prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES
 from .options import add_run_options
 from .paths import config_path, default_out
 
@@ -33,12 +34,18 @@ def describe(log, prepared) -> str:
                                             (len(r["gaps"]), f"gaps > {r['gap_hold_s']:g} s held")) if n]
     if fixes:
         lines.append("  " + "; ".join(fixes))
+    done = {"hold": "held", "cut": "cut out"}.get(r["long_gap_policy"])
+    for gap in r["long_gaps"]:
+        lines.append(f"  gap at {gap['at']}: {gap['duration_s']:.6g} s after {gap['after_s']:.6g} s, {done} "
+                     f"(longer than --max-gap {r['max_gap_s']:g} s)")
     return "\n".join(lines)
 
 
 #: the readers' hints name Python options; at the command line they are flags
 _CLI_HINTS = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"), ("pass format=", "pass --format"),
-              ("columns='", "--columns '"))
+              ("columns='", "--columns '"), ("gaps='cut'", "--gaps cut"), ("gaps='hold'", "--gaps hold"),
+              ("a larger max_gap", "a larger --max-gap"), ("max_gap = ", "--max-gap "),
+              ("offset= and window=", "--offset and --window"))
 
 
 def _cli_hints(message: str) -> str:
@@ -62,7 +69,7 @@ def replay_command(args) -> int:
                    columns=args.columns, euler_seq=args.euler_seq, angle_unit=args.angle_unit,
                    time_unit=args.time_unit)
         prepared = knots(log, args.rate, tare=args.tare, offset=args.offset, window=args.window, speed=args.speed,
-                         world=args.world, mount=args.mount)
+                         world=args.world, mount=args.mount, max_gap_s=args.max_gap, gaps=args.gaps)
     except (LogFormatError, ConfigError) as exc:
         message = _cli_hints(str(exc))
         if str(args.log) not in message:
@@ -217,5 +224,11 @@ def register(sub) -> None:
     p.add_argument("--stabilize", choices=("level", "lock"), default="level",
                    help="base mode: keep level with yaw following, or lock all axes in the world")
     p.add_argument("--drop-bad", action="store_true", help="drop malformed samples (and report them)")
+    p.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, metavar="S",
+                   help=f"a gap between two log samples longer than this (s, default {DEFAULT_MAX_GAP_S:g}) is an "
+                        f"error, unless --gaps says otherwise")
+    p.add_argument("--gaps", choices=GAP_POLICIES, default="error",
+                   help="gaps longer than --max-gap: refuse (default), hold the sample before each across it, or "
+                        "cut them out of the timeline (later samples move earlier)")
     p.add_argument("--video", action="store_true", help="also render a video (simulator)")
     p.set_defaults(func=replay_command)

@@ -60,6 +60,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import LogFormatError, ReachabilityError
+from ..logs.prepare import DEFAULT_MAX_GAP_S
 
 #: inverse kinematics may switch to the far solution inside the limits only within this
 #: step (rad) of the previous command; beyond it the clip policy clamps (as joint_trajectory)
@@ -95,17 +96,19 @@ def read(path, *, format=None, frame=None, drop_bad=False, topic=None, columns=N
     return log
 
 
-def knots(log, rate_hz: float, *, tare="yaw", offset=0.0, window=None, speed=1.0, world="native", mount=None):
+def knots(log, rate_hz: float, *, tare="yaw", offset=0.0, window=None, speed=1.0, world="native", mount=None,
+          max_gap_s: float = DEFAULT_MAX_GAP_S, gaps: str = "error"):
     """``logs.prepare`` onto a grid at the log's own median sample rate in replay time
-    (``speed`` / median interval), at most ``rate_hz``. Returns ``Prepared(t, q, report)``;
-    the report also gives ``knot_rate_hz``."""
+    (``speed`` / median interval), at most ``rate_hz``; gaps longer than ``max_gap_s`` are
+    an error, held or cut (``gaps``). Returns ``Prepared(t, q, report)``; the report also
+    gives ``knot_rate_hz``."""
     from ..logs import prepare
 
     steps = np.diff(log.t)
     steps = steps[steps > 0.0]
     knot_rate = float(rate_hz) if steps.size == 0 else min(float(rate_hz), speed / float(np.median(steps)))
     prepared = prepare(log, world=world, mount=mount, tare=tare, offset=offset, window=window, speed=speed,
-                       rate_hz=knot_rate)
+                       rate_hz=knot_rate, max_gap_s=max_gap_s, gaps=gaps)
     prepared.report["knot_rate_hz"] = knot_rate
     return prepared
 

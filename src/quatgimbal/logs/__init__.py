@@ -33,9 +33,10 @@ from pathlib import Path
 from ..errors import ConfigError, LogFormatError
 from .frames import FrameMap, frame_map, parse_frame, to_gimbal_base
 from .model import OrientationLog
-from .prepare import Prepared, prepare
+from .prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES, Prepared, prepare
 
-__all__ = ["OrientationLog", "read_log", "detect_format", "FORMATS", "prepare", "Prepared",
+__all__ = ["OrientationLog", "read_log", "detect_format", "FORMATS", "prepare", "Prepared", "DEFAULT_MAX_GAP_S",
+           "GAP_POLICIES",
            "to_gimbal_base", "frame_map", "parse_frame", "FrameMap"]
 
 #: format name -> (module, function)

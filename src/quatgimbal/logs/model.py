@@ -60,6 +60,10 @@ class OrientationLog:
     format: str
     meta: dict = field(default_factory=dict)
     dropped: int = 0
+    #: the line number / message index of each sample in the source (None: the index),
+    #: named in messages with ``label`` (``"line "``, ``"'vehicle_attitude' message #"``)
+    numbers: np.ndarray | None = None
+    label: str = "sample #"
 
     def __post_init__(self):
         t = np.asarray(self.t, dtype=np.float64)
@@ -70,6 +74,10 @@ class OrientationLog:
             view = arr.view()
             view.flags.writeable = False
             object.__setattr__(self, name, view)
+
+    def where(self, i: int) -> str:
+        """Sample ``i``'s place in the source: ``"line 17"``, ``"'ATT' message #3"``."""
+        return f"{self.label}{int(self.numbers[i]) if self.numbers is not None else int(i)}"
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -176,8 +184,9 @@ def build_log(
     info["time_origin_s"] = float(origin) * time_scale
     info["samples"] = int(t.shape[0])
     info["drop_reasons"] = dict(counts)
+    numbers = np.flatnonzero(keep) if where.numbers is None else np.asarray(where.numbers)[keep]
     return OrientationLog(t=t, q=q_keep, frame=frame, source=where.source, format=fmt,
-                          meta=info, dropped=int(sum(counts.values())))
+                          meta=info, dropped=int(sum(counts.values())), numbers=numbers, label=where.label)
 
 
 def _backwards(t_raw: np.ndarray, good: np.ndarray) -> np.ndarray:

@@ -37,6 +37,11 @@ from .frames import UNKNOWN, FrameMap, frame_map as make_frame_map, product_matr
 from .model import OrientationLog
 
 TARES = ("none", "yaw", "full")
+GAP_POLICIES = ("error", "hold", "cut")
+#: s: a longer gap between two samples is an error unless ``gaps`` says hold or cut
+DEFAULT_MAX_GAP_S = 1.0
+#: resampled targets one replay may allocate (about 80 MB of quaternions; 1.4 h at 200 Hz)
+MAX_SAMPLES = 1_000_000
 
 
 class Prepared(NamedTuple):
@@ -55,7 +60,8 @@ def _check(name: str, ok: bool, expected: str, value) -> None:
 
 def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "native", mount=None,
             tare: str = "none", offset: float = 0.0, window: float | None = None, speed: float = 1.0,
-            rate_hz: float = 100.0, gap_hold_s: float = 0.5) -> Prepared:
+            rate_hz: float = 100.0, gap_hold_s: float = 0.5, max_gap_s: float = DEFAULT_MAX_GAP_S,
+            gaps: str = "error", max_samples: int = MAX_SAMPLES) -> Prepared:
     """Sort, clean, map, tare and resample ``log`` for replay (see the module doc)."""
     _check("tare", tare in TARES, " | ".join(TARES), tare)
     _check("speed", speed > 0 and math.isfinite(speed), "a positive number", speed)
@@ -64,10 +70,13 @@ def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "nativ
     _check("window", window is None or (isinstance(window, numbers.Real) and 0 < window < math.inf),
            "seconds > 0 or None", window)
     _check("gap_hold_s", gap_hold_s > 0, "seconds > 0 (math.inf never holds)", gap_hold_s)
+    _check("max_gap_s", max_gap_s > 0, "seconds > 0", max_gap_s)
+    _check("gaps", gaps in GAP_POLICIES, " | ".join(GAP_POLICIES), gaps)
     if len(log) == 0:
         raise LogFormatError(f"{log.source}: the log has no samples to replay")
 
-    t, q, n_unsorted, n_dupes = _sorted_unique(log.t, log.q)
+    t, q, index, n_unsorted, n_dupes = _sorted_unique(log.t, log.q)
+    t, long_gaps = _long_gaps(log, t, index, max_gap_s, gaps)
     fmap, frame_used = _frame_map(log, frame_map, world)
     q = np.atleast_2d(quat.normalize(q)) @ fmap.matrix(mount).T
     dots = np.einsum("ij,ij->i", q[1:], q[:-1])
@@ -76,10 +85,10 @@ def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "nativ
         q = quat.make_continuous(q)
 
     start, end = _window(offset, window, float(t[-1]), log.source)
-    n_out = int(math.floor((end - start) / speed * rate_hz + 1e-9)) + 1
+    n_out = _planned_samples(start, end, speed, rate_hz, max_samples, log.source)
     u = np.arange(n_out) / rate_hz
     tau = np.minimum(start + u * speed, end)
-    q_out, gaps = _resample(t, q, tau, gap_hold_s)
+    q_out, held = _resample(t, q, tau, gap_hold_s)
 
     tare_q = quat.identity()
     heading = None
@@ -99,26 +108,68 @@ def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "nativ
         "unsorted": n_unsorted, "duplicates_removed": n_dupes, "sign_flips": sign_flips,
         "log_span_s": (start, end), "speed": speed, "offset": offset, "rate_hz": rate_hz,
         "samples_out": n_out, "duration_s": float(u[-1]),
-        "gap_hold_s": gap_hold_s, "gaps": gaps,
+        "gap_hold_s": gap_hold_s, "gaps": held, "max_gap_s": max_gap_s, "long_gaps": long_gaps,
+        "long_gap_policy": gaps,
         "tare": tare, "tare_q": tare_q.tolist(), "initial_heading_rad": heading,
     }
     return Prepared(u, q_out, report)
 
 
 def _sorted_unique(t: np.ndarray, q: np.ndarray):
-    """Stable time sort, then the first of each run of equal times; with the counts."""
+    """Stable time sort, then the first of each run of equal times; with each kept
+    sample's index in the log and the counts."""
+    index = np.arange(t.shape[0])
     steps = np.diff(t)
     n_unsorted = int(np.count_nonzero(steps < 0))
     if n_unsorted:
-        order = np.argsort(t, kind="stable")
-        t, q = t[order], q[order]
+        index = np.argsort(t, kind="stable")
+        t, q = t[index], q[index]
         steps = np.diff(t)
     keep = np.ones(t.shape[0], dtype=bool)
     keep[1:] = steps > 0
     n_dupes = int(t.shape[0] - np.count_nonzero(keep))
     if n_dupes:
-        t, q = t[keep], q[keep]
-    return np.asarray(t, dtype=np.float64), np.asarray(q, dtype=np.float64), n_unsorted, n_dupes
+        t, q, index = t[keep], q[keep], index[keep]
+    return np.asarray(t, dtype=np.float64), np.asarray(q, dtype=np.float64), index, n_unsorted, n_dupes
+
+
+def _long_gaps(log: OrientationLog, t: np.ndarray, index: np.ndarray, max_gap_s: float, policy: str):
+    """The gaps longer than ``max_gap_s`` (each named by the sample after it): an error
+    naming the first (``"error"``), kept and held (``"hold"``), or cut down to the log's
+    median sample interval (``"cut"``: later samples move earlier). Returns (t, gaps)."""
+    dt = np.diff(t)
+    long = np.flatnonzero(dt > max_gap_s)
+    gaps = [{"at": log.where(int(index[i + 1])), "after_s": float(t[i]), "duration_s": float(dt[i])}
+            for i in long]
+    if not gaps:
+        return t, gaps
+    if policy == "error":
+        first = gaps[0]
+        more = f" (and {len(gaps) - 1} more)" if len(gaps) > 1 else ""
+        raise LogFormatError(
+            f"{log.source}: {first['at']}: a gap of {first['duration_s']:.6g} s in the log after "
+            f"t = {first['after_s']:.6g} s{more}, longer than max_gap = {max_gap_s:g} s: a bad timestamp or "
+            f"a stretch with no data; pass gaps='cut' to cut it out, gaps='hold' to hold the last sample "
+            f"across it, or a larger max_gap")
+    if policy == "cut":
+        step = float(np.median(dt))
+        shift = np.zeros_like(t)
+        shift[long + 1] = dt[long] - step
+        t = t - np.cumsum(shift)
+        for gap in gaps:
+            gap["cut_to_s"] = step
+    return t, gaps
+
+
+def _planned_samples(start: float, end: float, speed: float, rate_hz: float, max_samples: int, source) -> int:
+    """The number of resampled targets, refused before any allocation when beyond ``max_samples``."""
+    planned = math.floor((end - start) / speed * rate_hz + 1e-9) + 1
+    if planned > max_samples:
+        raise LogFormatError(
+            f"{source}: replaying {end - start:.6g} s of log at {rate_hz:g} Hz needs {planned:.3g} samples, more "
+            f"than the bound of {max_samples:,} ({max_samples / rate_hz * speed:.6g} s of log): check the "
+            f"timestamps, or replay a part with offset= and window=")
+    return int(planned)
 
 
 def _frame_map(log: OrientationLog, frame_map: str, world: str):

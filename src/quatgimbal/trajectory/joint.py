@@ -54,6 +54,9 @@ MAX_BISECTIONS = 30
 #: Default fraction of the joint limits that the time scaling plans for (the rest
 #: absorbs the discretisation error between planning samples).
 DEFAULT_MARGIN = 0.98
+#: samples one plan may allocate on its planning grid (a dozen float64 numbers each, several
+#: hundred MB at the bound; 2.2 h of trajectory at the default 1 kHz grid)
+MAX_PLAN_SAMPLES = 8_000_000
 #: each retry plans for this fraction of the previous margin, when the sampled
 #: trajectory still overshoots a limit (finite differences at a sharp corner)
 _RETRY_FACTOR = 0.92
@@ -263,6 +266,7 @@ def joint_trajectory(traj: Trajectory, chain, rate_hz: float, near=None, *, marg
     if not (0.0 < margin <= 1.0):
         raise ValueError(f"margin must be in (0, 1], got {margin!r}")
     plan_rate = float(plan_rate_hz) if plan_rate_hz else max(1000.0, 2.0 * rate_hz)
+    _check_plan_size(traj.duration, plan_rate)
     for attempt in range(_RETRIES + 1):
         try:
             return _plan(traj, chain, rate_hz, near, margin, plan_rate)
@@ -271,6 +275,16 @@ def joint_trajectory(traj: Trajectory, chain, rate_hz: float, near=None, *, marg
                 raise
             margin *= _RETRY_FACTOR
     raise AssertionError("unreachable")
+
+
+def _check_plan_size(duration: float, plan_rate: float) -> None:
+    """Refuse, before allocating it, a planning grid beyond MAX_PLAN_SAMPLES."""
+    planned = duration * plan_rate
+    if not planned <= MAX_PLAN_SAMPLES:
+        raise ValueError(
+            f"joint_trajectory: a trajectory of {duration:.6g} s planned at {plan_rate:g} Hz needs {planned:.3g} "
+            f"samples, more than the bound of {MAX_PLAN_SAMPLES:,} ({MAX_PLAN_SAMPLES / plan_rate:.6g} s): check "
+            f"its times, or play it in parts")
 
 
 class _LimitOvershoot(QuatgimbalError):
