@@ -112,7 +112,9 @@ def test_ctrl_c_stops_cleanly_with_the_record_closed(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130
-    assert "interrupted" in err and "Traceback" not in err
+    assert "Traceback" not in err
+    assert f"quatgimbal: run interrupted; gimbal stopped as the config's safety.on_exit says; the record so far " \
+           f"(run.csv, summary.json) is in {out}" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped_by"] == "interrupt"
     rows = (out / "run.csv").read_text().splitlines()
@@ -136,3 +138,42 @@ def test_config_by_shipped_name_and_configs_copy(capsys, tmp_path):
     assert (tmp_path / "r" / "summary.json").exists()
     assert main(["move", "--euler", "1", "0", "0", "--config", "sim-9axis"]) == 2
     assert "no shipped config of that name (shipped: dxl-3axis-xm430" in capsys.readouterr().err
+
+
+def interrupt_when(proc, ready, timeout: float = 60.0) -> str:
+    """Send Ctrl-C (SIGINT) to ``proc`` once ``ready()``; returns its stderr."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not ready():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    return err
+
+
+def test_ctrl_c_during_demo_leaves_a_playable_video_or_none(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    out = tmp_path / "demo"
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen([sys.executable, "-m", "quatgimbal.cli", "demo", "--out", str(out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "run.csv"
+    err = interrupt_when(proc, lambda: csv.exists() and len(csv.read_text().splitlines()) > 60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert f"the record so far (run.csv, summary.json) is in {out}" in err
+    video = out / "video.mp4"
+    if video.exists():  # finished with the frames so far: it plays
+        frames = imageio.mimread(video, memtest=False)
+        assert len(frames) >= 1 and frames[0].shape[1] == 640
+
+
+def test_run_writes_a_plot(tmp_path, capsys):
+    assert main(["run", "quaternions", "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "plot.png").stat().st_size > 10_000
+    assert f"plot: {tmp_path / 'r' / 'plot.png'}" in capsys.readouterr().out
+
+
+def test_a_failed_run_leaves_no_empty_default_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["move", "--euler", "0", "0", "170"]) == 2  # roll 170° is out of reach: found after the folder
+    assert "out of reach" in capsys.readouterr().err
+    assert list((tmp_path / "runs").iterdir()) == []

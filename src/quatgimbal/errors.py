@@ -40,3 +40,7 @@ class ServoFault(BackendError):
 
 class MissingDependency(QuatgimbalError, ImportError):
     """An optional extra is needed; the message says which ``pip install`` fixes it."""
+
+
+class RecordError(QuatgimbalError):
+    """A record folder cannot be written: it holds an earlier record, or another run is writing it."""

@@ -37,17 +37,48 @@ def _version() -> str:
     return __version__
 
 
+#: what Ctrl-C means for the commands that keep no record
+INTERRUPTED = {
+    "scan": "scan interrupted; nothing was written to the servos",
+    "reboot": "reboot interrupted; run it again to check every servo's Hardware Error Status",
+    "emulate": "emulator stopped",
+    "view": "viewer closed",
+}
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (QuatgimbalError, ValueError) as exc:  # ValueError: the core's input validation
+        _remove_if_empty(getattr(args, "record_folder", None))
         print(f"quatgimbal: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
-        print("\nquatgimbal: interrupted; gimbal stopped, record closed", file=sys.stderr)
+        print(f"\nquatgimbal: {interrupted(args)}", file=sys.stderr)
         return EXIT_INTERRUPT
+
+
+def interrupted(args) -> str:
+    """The Ctrl-C line of ``args.command``: where its record is, if it keeps one."""
+    if args.command in INTERRUPTED:
+        return INTERRUPTED[args.command]
+    folder = getattr(args, "record_folder", None)
+    if folder is None or not (folder / "run.csv").exists():
+        _remove_if_empty(folder)
+        return f"{args.command} interrupted before the run started; nothing was recorded"
+    return (f"{args.command} interrupted; gimbal stopped as the config's safety.on_exit says; the record so far "
+            f"(run.csv, summary.json) is in {folder}")
+
+
+def _remove_if_empty(folder) -> None:
+    """A record folder made for a run that never wrote anything goes again."""
+    if folder is not None:
+        try:
+            folder.rmdir()
+        except OSError:
+            pass  # not empty (or gone): keep it
 
 
 if __name__ == "__main__":

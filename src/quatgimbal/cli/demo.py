@@ -3,10 +3,9 @@ a plot and a short video, then a summary table."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-from .options import add_config
+from .options import add_config, add_out
 from . import paths
 
 DEMO_TRAJECTORY = "configs/trajectories/demo.toml"
@@ -29,8 +28,6 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
         raise ConfigError(f"{cfg.path}: the demo runs on the simulator; pass a config with backend.kind = 'sim'")
     chain = Chain.from_config(cfg)
     trajectory = load_trajectory(paths.trajectory_path(DEMO_TRAJECTORY), chain=chain)
-    if out.exists():
-        shutil.rmtree(out)
     bar = ProgressBar("demo")
     with open_gimbal(cfg) as gimbal:
         observers = []
@@ -46,8 +43,8 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
                          extra_summary={"trajectory": str(DEMO_TRAJECTORY)})
         finally:
             bar.close()
-            if recorder is not None:
-                recorder.close()
+            if recorder is not None and not recorder.close():
+                print(f"  video: none ({recorder.path.name} had no frame yet; removed)")
     plot = plot_run(out, title=f"quatgimbal demo on {cfg.name}")
     print(f"quatgimbal demo: {cfg.description}")
     print_summary(result)
@@ -58,15 +55,15 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
 
 
 def _demo_command(args) -> int:
-    return run_demo(config_path=paths.config_path(args.config), out=Path(args.out), rate_hz=args.rate,
-                    video=not args.no_video)
+    return run_demo(config_path=paths.config_path(args.config), out=paths.record_folder(args, "demo"),
+                    rate_hz=args.rate, video=not args.no_video)
 
 
 def register(sub) -> None:
     """Add ``demo`` to the subcommands ``sub``."""
     p = sub.add_parser("demo", help="run the showcase trajectory on the simulated gimbal")
     add_config(p)
-    p.add_argument("--out", default="runs/demo", help="record folder (default: runs/demo)")
+    add_out(p, "demo")
     p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
     p.add_argument("--no-video", action="store_true", help="skip the video (faster)")
     p.set_defaults(func=_demo_command)

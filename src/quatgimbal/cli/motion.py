@@ -33,14 +33,14 @@ def open_for_run(args):
 
 def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None):
     """Open the gimbal, run ``trajectory`` with a progress bar, print the summary."""
-    from .paths import default_out
+    from .paths import record_folder
     from ..control.loop import run
     from .progress import ProgressBar
 
     cfg, chain, gimbal = open_for_run(args)
     if callable(trajectory):
         trajectory = trajectory(chain)
-    out = Path(out or args.out or default_out(command))
+    out = Path(out) if out else record_folder(args, command)
     bar = ProgressBar(command)
     with gimbal:
         try:
@@ -101,8 +101,11 @@ def run_file(args):
     from ..config import load_trajectory
     from .paths import trajectory_path
 
+    from .plot import plot_run
+
     path = trajectory_path(args.trajectory)
-    play(lambda chain: load_trajectory(path, chain=chain), args, "run")
+    result = play(lambda chain: load_trajectory(path, chain=chain), args, "run")
+    print(f"  plot: {plot_run(result.folder, title=f'quatgimbal run {path.name}')}")
     return 0
 
 

@@ -15,8 +15,15 @@ def add_config(p, default=DEFAULT_CONFIG) -> None:
 def add_run_options(p, command: str, out_default: str | None = None) -> None:
     """The options of every command that runs the gimbal: config, record folder, rate, port."""
     add_config(p)
-    p.add_argument("--out", default=out_default,
-                   help=f"record folder (default: {out_default or 'runs/' + command + '-<timestamp>'})")
+    add_out(p, command, out_default)
     p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
     p.add_argument("--port", help="serial port, overriding the config's (Dynamixel configs)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+
+
+def add_out(p, command: str, out_default: str | None = None) -> None:
+    """``--out`` and ``--force``: the record folder, and replacing the record it holds."""
+    p.add_argument("--out", default=out_default,
+                   help=f"record folder (default: a new {out_default or 'runs/' + command + '-<timestamp>'})")
+    p.add_argument("--force", action="store_true",
+                   help="replace the record --out holds (its run.csv, summary.json, plot.png, video.mp4)")

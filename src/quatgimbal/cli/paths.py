@@ -29,5 +29,20 @@ def trajectory_path(text: str) -> Path:
 
 
 def default_out(command: str) -> Path:
-    """The default record folder of a command: ``runs/<command>-<timestamp>``."""
-    return Path("runs") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
+    """A new default record folder of a command, created: ``runs/<command>-<timestamp>``
+    (``-2``, ``-3``... when several start within a second)."""
+    from ..control.record import unique_folder
+
+    return unique_folder(Path("runs"), f"{command}-{time.strftime('%Y%m%d-%H%M%S')}")
+
+
+def record_folder(args, command: str) -> Path:
+    """The record folder of a run: ``--out`` made ready (a folder holding a record is refused
+    unless ``--force``, which removes it), else a new :func:`default_out`. Kept on ``args``
+    as ``record_folder`` so an interrupted command can say where its record is."""
+    from ..control.record import prepare_folder
+
+    out = getattr(args, "out", None)
+    folder = prepare_folder(out, force=getattr(args, "force", False)) if out else default_out(command)
+    args.record_folder = folder
+    return folder

@@ -13,7 +13,7 @@ from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
 from ..logs.prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES
 from .options import add_run_options
-from .paths import config_path, default_out
+from .paths import config_path, record_folder
 
 
 
@@ -76,7 +76,7 @@ def replay_command(args) -> int:
             message = f"{args.log}: {message}"
         raise type(exc)(message) from None
     path = smooth_path(prepared)
-    out = Path(args.out or default_out("replay"))
+    out = record_folder(args, "replay")
     print(describe(log, prepared))
     summary = {"replay": {"mode": args.mode, "log": {"source": log.source, "format": log.format,
                                                       "frame": log.frame, "samples": len(log),

@@ -14,14 +14,23 @@ goes) and ``summary.json`` (written when the run ends, however it ends).
 - ``truth_qx .. truth_qw``: the payload orientation from the simulator's sensor (sim only).
 
 A ``run.csv`` is itself an orientation log: ``quatgimbal replay runs/demo/run.csv`` plays it.
+
+One run writes a folder at a time (``FolderLock``), and never over an earlier record:
+``run.csv`` is created exclusively; ``prepare_folder`` removes an old record only when told
+to (``--force``), and ``unique_folder`` makes the default ``runs/<command>-<timestamp>``.
 """
 
 from __future__ import annotations
 
+import fcntl
+import itertools
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from ..errors import RecordError
 
 QUAT = ("qx", "qy", "qz", "qw")
 
@@ -76,11 +85,17 @@ class RunRecord:
     def __post_init__(self):
         self.folder = Path(self.folder)
         self.folder.mkdir(parents=True, exist_ok=True)
+        self._lock = FolderLock(self.folder)
         self.csv_path = self.folder / "run.csv"
         header = columns(self.joint_names, self.with_truth)
         self._row = ",".join(["%.10g"] * len(header)) + "\n"
         self._no_truth = [math.nan] * 4
-        self._file = self.csv_path.open("w")
+        try:
+            self._file = self.csv_path.open("x")  # never over an earlier record (see prepare_folder)
+        except FileExistsError:
+            self._lock.release()
+            raise RecordError(f"{self.folder}: holds the record of an earlier run (run.csv); pass --force to "
+                              f"replace it, or give another --out") from None
         self._file.write(",".join(header) + "\n")
         self._file.flush()
 
@@ -102,7 +117,10 @@ class RunRecord:
         if not self._file.closed:
             self._file.close()
         full = {"error": self.stats.as_dict(), "ticks_recorded": self.ticks, **summary}
-        (self.folder / "summary.json").write_text(json.dumps(full, indent=2, default=_jsonable) + "\n")
+        try:
+            (self.folder / "summary.json").write_text(json.dumps(full, indent=2, default=_jsonable) + "\n")
+        finally:
+            self._lock.release()
         return self.folder
 
     def __enter__(self):
@@ -111,6 +129,69 @@ class RunRecord:
     def __exit__(self, *exc):
         if not self._file.closed:
             self._file.close()
+        self._lock.release()
+
+
+# --------------------------------------------------------------------------- the folder
+
+#: what a record folder holds (``--force`` removes these before a new run writes it)
+RECORD_FILES = ("run.csv", "summary.json", "plot.png", "video.mp4")
+
+
+class FolderLock:
+    """An exclusive lock on a record folder while a run writes it: ``flock`` on the folder
+    itself, so no lock file is left behind and the operating system releases it when the
+    process ends, however it ends. Raises RecordError when another run holds it."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self._fd: int | None = os.open(self.folder, os.O_RDONLY)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.release()
+            raise RecordError(f"{self.folder}: another run is writing its record in this folder now; wait for it "
+                              f"to end, or give another --out") from None
+
+    def release(self) -> None:
+        """Unlock (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def prepare_folder(folder, force: bool = False) -> Path:
+    """Make ``folder`` ready for a new record: one that holds a record is refused unless
+    ``force``, which removes that record's files (``RECORD_FILES``); one that another run
+    is writing is refused always."""
+    folder = Path(folder)
+    if not folder.exists():
+        return folder
+    if not folder.is_dir():
+        raise RecordError(f"{folder}: exists and is not a folder; give another --out")
+    FolderLock(folder).release()
+    old = [name for name in RECORD_FILES if (folder / name).exists()]
+    if old and not force:
+        raise RecordError(f"{folder}: holds the record of an earlier run ({', '.join(old)}); pass --force to "
+                          f"replace it, or give another --out")
+    for name in old:
+        (folder / name).unlink()
+    return folder
+
+
+def unique_folder(parent, stem: str) -> Path:
+    """Create and return the new folder ``parent/stem``, or ``stem-2``, ``stem-3``... when
+    that exists: created exclusively, so two runs started together never share one."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    for n in itertools.count(1):
+        folder = parent / (stem if n == 1 else f"{stem}-{n}")
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        return folder
+    raise AssertionError("unreachable")
 
 
 def _floats(values) -> list:

@@ -13,8 +13,11 @@ frame every ``1/fps`` s of simulated time and hands it to ``sink(t, frame)`` (or
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
+import threading
 from pathlib import Path
 from typing import Callable
 
@@ -149,12 +152,38 @@ class VideoRecorder:
         now = self._gimbal.now()
         if now + 1e-9 < self._next or self._writer is None:
             return
-        self._writer.append_data(self._gimbal.render_frame(*self._size))
+        frame = self._gimbal.render_frame(*self._size)
+        with _ctrl_c_deferred():  # Ctrl-C inside imageio's writer kills ffmpeg: a broken file
+            self._writer.append_data(frame)
         self.frames += 1
         self._next = (math.floor(now * self.fps + 1e-9) + 1) / self.fps
 
-    def close(self) -> None:
-        """Finish the file. Idempotent."""
+    def close(self) -> bool:
+        """Finish the file (a Ctrl-C waits until it is), or remove it when no frame was
+        written (an MP4 without frames does not play). True if the video is there.
+        Idempotent."""
         if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+            with _ctrl_c_deferred():
+                self._writer.close()
+                self._writer = None
+                if self.frames == 0:
+                    self.path.unlink(missing_ok=True)
+        return self.frames > 0 and self.path.exists()
+
+
+@contextlib.contextmanager
+def _ctrl_c_deferred():
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block until it ends, then raise it.
+    Only the main thread can install signal handlers; elsewhere the block runs as is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
