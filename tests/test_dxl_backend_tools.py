@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 import pytest
@@ -85,3 +86,47 @@ def test_present_ticks_for_calibration_releases_the_torque_on_request():
         ticks = present_ticks(cfg, port=emu.port_path, release=True)
         assert ticks == {"yaw": 2100, "roll": 2100, "pitch": 2100}
         assert [emu.read_value(i, "Torque Enable") for i in (1, 2, 3)] == [0, 0, 0]
+
+
+def test_scan_command_says_which_baud_it_tries_and_errors_with_the_prefix(capsys):
+    from quatgimbal.cli import main
+
+    with Emulator(ids=[1], baud=1_000_000, wire_timing=False) as emu:
+        emu.silence(1)
+        code = main(["scan", "--port", emu.port_path, "--baud", "57600", "--baud", "1000000"])
+        captured = capsys.readouterr()
+        assert code == 1 and captured.out == ""
+        assert captured.err.splitlines() == [
+            f"scan: {emu.port_path} at 57600 baud ...", f"scan: {emu.port_path} at 1000000 baud ...",
+            f"quatgimbal: error: no servo answered on {emu.port_path} at 57600, 1000000 baud: check the servos' "
+            f"power supply (the LED blinks once at power-up), the cable and the adapter (U2D2 TTL vs RS-485 "
+            f"connector)"]
+        emu.unsilence(1)
+        assert main(["scan", "--port", emu.port_path, "--baud", "1000000"]) == 0
+        assert "  1  XM430-W350" in capsys.readouterr().out
+
+
+def write_config(cfg, tmp_path):
+    """``cfg``'s TOML with the test's backend settings, as a file for the CLI."""
+    text = cfg.path.read_text()
+    for key in ("latency_timer_ms", "bus_watchdog_ms"):
+        text = re.sub(rf"{key} = \d+", f"{key} = {getattr(cfg.backend, key)}", text)
+    path = tmp_path / cfg.path.name
+    path.write_text(text)
+    return path
+
+
+def test_reboot_command_exits_non_zero_when_a_servo_is_silent_or_still_faulted(tmp_path, capsys):
+    from quatgimbal.cli import main
+
+    cfg = dxl_config(XM430)
+    path = write_config(cfg, tmp_path)
+    with emulated(cfg) as emu:
+        emu.silence(2)
+        assert main(["reboot", "--config", str(path), "--port", emu.port_path]) == 1
+        err = capsys.readouterr().err
+        assert err.strip() == "quatgimbal: error: reboot incomplete (did not answer: roll (ID 2))"
+        emu.unsilence(2)
+        emu.inject_hardware_error(3, "overload")
+        assert main(["reboot", "--config", str(path), "--port", emu.port_path]) == 0
+        assert "pitch (ID 3): overload -> rebooted, cleared" in capsys.readouterr().out

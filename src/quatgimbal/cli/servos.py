@@ -2,17 +2,29 @@
 
 from __future__ import annotations
 
+import sys
+
 from .. import config as config_module
 from ..errors import ConfigError
 from .options import add_config
 
 
+#: the exit status when the bus answered but not as it should (no servo, a servo still faulted)
+EXIT_BUS = 1
+
+
 def scan(args):
     from ..dynamixel.tools import format_scan, scan as scan_port
 
-    results = scan_port(args.port, args.baud)
+    def trying(baud: int) -> None:
+        print(f"scan: {args.port} at {baud} baud ...", file=sys.stderr, flush=True)
+
+    results = scan_port(args.port, args.baud, on_baud=trying)
+    if not results:
+        print(f"quatgimbal: error: {format_scan(results, args.port, args.baud)}", file=sys.stderr)
+        return EXIT_BUS
     print(format_scan(results, args.port, args.baud))
-    return 0 if results else 1
+    return 0
 
 
 def reboot(args):
@@ -24,8 +36,16 @@ def reboot(args):
     cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "dynamixel":
         raise ConfigError(f"{cfg.path}: reboot needs a Dynamixel config (backend.kind = 'dynamixel')")
-    print(format_reboot(reboot_faulted(cfg, port=args.port, all=args.all)))
-    return 0
+    report = reboot_faulted(cfg, port=args.port, all=args.all)
+    print(format_reboot(report))
+    if report.ok:
+        return 0
+    silent = [f"{r.joint} (ID {r.id})" for r in report.results if not r.answered]
+    faulted = [f"{r.joint} (ID {r.id})" for r in report.results if r.answered and (r.remaining or r.cleared is False)]
+    problems = ([f"did not answer: {', '.join(silent)}"] if silent else []) + \
+               ([f"still faulted: {', '.join(faulted)}"] if faulted else [])
+    print(f"quatgimbal: error: reboot incomplete ({'; '.join(problems)})", file=sys.stderr)
+    return EXIT_BUS
 
 
 def emulate(args):

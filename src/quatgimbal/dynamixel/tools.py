@@ -42,14 +42,17 @@ class FoundServo:
     baud: int
 
 
-def scan(port: str, bauds=None) -> list[FoundServo]:
+def scan(port: str, bauds=None, on_baud=None) -> list[FoundServo]:
     """Broadcast-ping ``port`` at every baud in ``bauds`` (default :data:`SCAN_BAUDS`).
 
     Returns the servos found, sorted by baud then ID. Each baud takes about 0.8 s (the
-    SDK waits for all 253 possible IDs). Raises BackendError if the port cannot be opened.
+    SDK waits for all 253 possible IDs); ``on_baud(baud)`` is called before each (the CLI
+    says which it tries). Raises BackendError if the port cannot be opened.
     """
     found: list[FoundServo] = []
     for baud in bauds or SCAN_BAUDS:
+        if on_baud is not None:
+            on_baud(baud)
         bus = Bus(port, baud, retries=0).open()
         try:
             for servo_id, (number, firmware) in sorted(bus.broadcast_ping().items()):
