@@ -4,6 +4,7 @@ and properties."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,3 +128,17 @@ def test_mapping_preserves_relative_rotation_angles(p, q, frame):
 def test_product_matrix_is_the_two_sided_product(left, q, right):
     np.testing.assert_allclose(q @ product_matrix(left, right).T,
                                quat.multiply(quat.multiply(left, q), right), atol=1e-12)
+
+
+def test_the_shell_safe_spelling_is_the_same_frame(tmp_path, capsys):
+    from quatgimbal.cli import main
+    from quatgimbal.logs.frames import canonical_frame
+
+    assert parse_frame("FRD:NED") == parse_frame("FRD->NED") == ("FRD", "NED")
+    assert canonical_frame("flu:enu") == "FLU->ENU" and canonical_frame("gimbal-base") == "gimbal-base"
+    np.testing.assert_allclose(frame_map("FRD:NED").matrix(), frame_map("FRD->NED").matrix())
+    with pytest.raises(ConfigError, match=r"'BODY->WORLD' \(or BODY:WORLD\)"):
+        parse_frame("FRD:NED:X")
+    log = Path(__file__).parent / "fixtures" / "logs" / "table_euler.tsv"
+    assert main(["replay", str(log), "--frame", "FLU:ENU", "--out", str(tmp_path / "r")]) == 0
+    assert "frame FLU->ENU -> gimbal base" in capsys.readouterr().out

@@ -206,8 +206,9 @@ def register(sub) -> None:
     p.add_argument("--angle-unit", choices=("deg", "rad"), help="unit of angle columns (CSV/JSONL)")
     p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), help="unit of the time column (CSV/JSONL; default s)")
     p.add_argument("--topic", help="ULog / ROS topic, or DataFlash message (XKQ, NKQ1, ATT, ...), to read")
-    p.add_argument("--frame", help="the log's frame BODY->WORLD, overriding what the format says (e.g. FRD->NED, "
-                                   "FLU->ENU, gimbal-base); required for plain CSV/JSONL")
+    p.add_argument("--frame", help="the log's frame BODY:WORLD (or 'BODY->WORLD', quoted for the shell), overriding "
+                                   "what the format says (e.g. FRD:NED, FLU:ENU, gimbal-base); required for plain "
+                                   "CSV/JSONL")
     p.add_argument("--world", default="native",
                    help="target world: native (keep the log's first horizontal axis as x) or z-up letters "
                         "such as NWU (default: native)")

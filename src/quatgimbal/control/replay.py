@@ -91,8 +91,9 @@ def read(path, *, format=None, frame=None, drop_bad=False, topic=None, columns=N
     log = read_log(path, fmt, frame=frame, on_bad="drop" if drop_bad else "error", **options)
     if log.frame == "unknown":
         raise LogFormatError(f"{path}: the log does not say its frame; declare it with --frame "
-                             f"(e.g. --frame FLU->ENU for a ROS-style body in an east-north-up world, "
-                             f"FRD->NED for a drone, gimbal-base to replay the quaternions as they are)")
+                             f"(e.g. --frame FLU:ENU for a ROS-style body in an east-north-up world, "
+                             f"--frame FRD:NED for a drone (or quoted: --frame 'FRD->NED'), --frame gimbal-base to "
+                             f"replay the quaternions as they are)")
     return log
 
 

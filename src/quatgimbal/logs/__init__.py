@@ -31,13 +31,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..errors import ConfigError, LogFormatError
-from .frames import FrameMap, frame_map, parse_frame, to_gimbal_base
+from .frames import FrameMap, canonical_frame, frame_map, parse_frame, to_gimbal_base
 from .model import OrientationLog
 from .prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES, Prepared, prepare
 
 __all__ = ["OrientationLog", "read_log", "detect_format", "FORMATS", "prepare", "Prepared", "DEFAULT_MAX_GAP_S",
            "GAP_POLICIES",
-           "to_gimbal_base", "frame_map", "parse_frame", "FrameMap"]
+           "to_gimbal_base", "frame_map", "parse_frame", "canonical_frame", "FrameMap"]
 
 #: format name -> (module, function)
 FORMATS = {
@@ -139,7 +139,7 @@ def read_log(path, format: str | None = None, *, frame: str | None = None, **opt
         raise ConfigError(f"{path}: option(s) {', '.join(unknown)} do not apply to {format} logs; "
                           f"{format} accepts: {', '.join(accepted + ['frame'])}")
     if frame is not None:
-        parse_frame(frame)
+        frame = canonical_frame(frame)
     log = reader(path, **options)
     if frame is not None and frame != log.frame:
         log = replace(log, frame=frame, meta={**log.meta, "frame_native": log.frame})

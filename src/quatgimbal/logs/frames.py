@@ -69,16 +69,25 @@ def _axes(letters: str, table: dict, what: str, frame: str) -> np.ndarray:
 
 
 def parse_frame(frame: str) -> tuple[str, str] | str:
-    """Validate a frame name: ``(body, world)`` letters, or ``"gimbal-base"`` / ``"unknown"``."""
+    """Validate a frame name: ``(body, world)`` letters, or ``"gimbal-base"`` / ``"unknown"``.
+    ``BODY:WORLD`` is the same as ``BODY->WORLD`` (no quotes needed in a shell, where an
+    unquoted ``>`` redirects)."""
     if frame in (GIMBAL_BASE, UNKNOWN):
         return frame
-    if not isinstance(frame, str) or frame.count("->") != 1:
-        raise ConfigError(f"frame {frame!r}: expected 'BODY->WORLD' such as 'FRD->NED' or 'FLU->ENU', "
-                          f"or {GIMBAL_BASE!r}")
-    body, world = (s.strip().upper() for s in frame.split("->"))
+    separator = "->" if isinstance(frame, str) and "->" in frame else ":"
+    if not isinstance(frame, str) or frame.count(separator) != 1:
+        raise ConfigError(f"frame {frame!r}: expected 'BODY->WORLD' (or BODY:WORLD) such as 'FRD->NED' or "
+                          f"'FLU->ENU', or {GIMBAL_BASE!r}")
+    body, world = (s.strip().upper() for s in frame.split(separator))
     _axes(body, BODY_AXES, "body", frame)
     _axes(world, WORLD_AXES, "world", frame)
     return body, world
+
+
+def canonical_frame(frame: str) -> str:
+    """``frame`` as the project writes it: ``"FRD:NED"`` -> ``"FRD->NED"`` (checked)."""
+    parsed = parse_frame(frame)
+    return parsed if isinstance(parsed, str) else "->".join(parsed)
 
 
 def native_world(world: str) -> str:
