@@ -165,3 +165,29 @@ def test_missing_file_and_unreachable_look_at(tmp_path, chain3):
     path = write(tmp_path, '[start]\nlook_at = [-1, 0, 0]\n' + WP.format(a=10) + "t_s = 1\n", "back.toml")
     with pytest.raises(ConfigError, match=re.escape(str(path)) + r".*start\.look_at.*cannot point"):
         load_trajectory(path, chain=pan_tilt)  # straight back needs pan 180°, the limit is 175°
+
+
+def test_a_run_beyond_the_limits_names_the_file_the_waypoints_and_what_they_ask_for(tmp_path, capsys):
+    from quatgimbal.cli import main
+
+    text = (ROOT / "configs" / "trajectories" / "euler.toml").read_text()
+    path = tmp_path / "wide.toml"
+    path.write_text(text.replace("euler_deg = [90, -30, 10]", "euler_deg = [190, -30, 10]"))
+    assert main(["run", str(path), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"quatgimbal: error: {path}: between waypoints[1] (euler_deg = [45, -15, 0]) at 1.5 s and "
+                          f"waypoints[2] (euler_deg = [190, -30, 10]) at 3 s: ")
+    assert "joint 'yaw' needs 175.66° but its limits are [-175.00°, 175.00°]" in err
+    assert "policy=" not in err and "limits_deg in the config" in err
+
+
+def test_an_unreachable_waypoint_fails_at_its_table(tmp_path):
+    from quatgimbal.kinematics import Chain
+
+    chain = Chain.from_config(config.load(ROOT / "configs" / "sim-3axis.toml"))
+    path = tmp_path / "t.toml"
+    path.write_text('[[waypoints]]\nquat_xyzw = [0, 0, 0, 1]\n[[waypoints]]\neuler_deg = [178, 0, 0]\n'
+                    'sequence = "ZYX"\n[path]\nmax_rate_dps = 90\nmax_accel_dps2 = 360\n')
+    with pytest.raises(ConfigError, match=r"t.toml: waypoints\[1\]\.euler_deg: euler_deg = \[178, 0, 0\] is out of "
+                                          r"reach: .*joint 'yaw' needs 178"):
+        config.load_trajectory(path, chain=chain)

@@ -15,6 +15,7 @@ import importlib
 import sys
 
 from ..errors import QuatgimbalError
+from .output import cli_advice
 
 EXIT_ERROR = 2
 EXIT_INTERRUPT = 130
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except (QuatgimbalError, ValueError) as exc:  # ValueError: the core's input validation
         _remove_if_empty(getattr(args, "record_folder", None))
-        print(f"quatgimbal: error: {exc}", file=sys.stderr)
+        print(f"quatgimbal: error: {cli_advice(str(exc), args.command)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print(f"\nquatgimbal: {interrupted(args)}", file=sys.stderr)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import config as config_module
-from ..errors import BackendError, ConfigError
+from ..errors import BackendError, ConfigError, ReachabilityError
 from .options import add_config, add_run_options
 from .output import print_summary
 
@@ -99,12 +99,24 @@ def _timing(args, q0, q1):
 
 def run_file(args):
     from ..config import load_trajectory
+    from ..trajectory.files import pose_near
     from .paths import trajectory_path
 
     from .plot import plot_run
 
     path = trajectory_path(args.trajectory)
-    result = play(lambda chain: load_trajectory(path, chain=chain), args, "run")
+    loaded = []
+
+    def build(chain):
+        loaded.append(load_trajectory(path, chain=chain))
+        return loaded[-1]
+
+    try:
+        result = play(build, args, "run")
+    except ReachabilityError as exc:
+        if not loaded or getattr(exc, "t", None) is None:
+            raise
+        raise ReachabilityError(f"{path}: {pose_near(loaded[-1], exc.t)}: {exc}") from None
     print(f"  plot: {plot_run(result.folder, title=f'quatgimbal run {path.name}')}")
     return 0
 

@@ -24,3 +24,25 @@ def print_summary(result) -> None:
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"  {key:<{width}}  {value}")
+
+
+#: the core's and the readers' advice names Python arguments; at the command line it is flags
+#: (or, where a command has no flag for it, the config key)
+_CLI_ADVICE = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"), ("pass format=", "pass --format"),
+               ("columns='", "--columns '"), ("gaps='cut'", "--gaps cut"), ("gaps='hold'", "--gaps hold"),
+               ("a larger max_gap", "a larger --max-gap"), ("max_gap = ", "--max-gap "),
+               ("offset= and window=", "--offset and --window"),
+               ("pass angle_unit='deg' or 'rad'", "pass --angle-unit deg or --angle-unit rad"),
+               ("declare time_unit='ms', 'us' or 'ns' (or 's' if that is right)",
+                "pass --time-unit ms, us or ns (or s if that is right)"),
+               ("(pass norm_tol= to accept it)", "(or --drop-bad to skip such samples)"))
+_CLAMP = "or pass policy='clamp' to clamp and get a ClampReport"
+
+
+def cli_advice(message: str, command: str) -> str:
+    """``message`` with its Python-argument advice in the terms of ``command``'s flags."""
+    for python, flag in _CLI_ADVICE:
+        message = message.replace(python, flag)
+    if command == "replay":
+        return message.replace(_CLAMP, "or replay with --limits clip (or --limits slow / scale)")
+    return message.replace(_CLAMP, "or widen the joints' limits_deg in the config if the mechanics allow it")

@@ -13,6 +13,7 @@ from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
 from ..logs.prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES
 from .options import add_run_options
+from .output import cli_advice
 from .paths import config_path, record_folder
 
 
@@ -41,19 +42,6 @@ def describe(log, prepared) -> str:
     return "\n".join(lines)
 
 
-#: the readers' hints name Python options; at the command line they are flags
-_CLI_HINTS = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"), ("pass format=", "pass --format"),
-              ("columns='", "--columns '"), ("gaps='cut'", "--gaps cut"), ("gaps='hold'", "--gaps hold"),
-              ("a larger max_gap", "a larger --max-gap"), ("max_gap = ", "--max-gap "),
-              ("offset= and window=", "--offset and --window"))
-
-
-def _cli_hints(message: str) -> str:
-    for python, flag in _CLI_HINTS:
-        message = message.replace(python, flag)
-    return message
-
-
 def replay_command(args) -> int:
     """``quatgimbal replay`` (see the module doc and :mod:`quatgimbal.stabilize`)."""
     from .plot import plot_run
@@ -71,7 +59,7 @@ def replay_command(args) -> int:
         prepared = knots(log, args.rate, tare=args.tare, offset=args.offset, window=args.window, speed=args.speed,
                          world=args.world, mount=args.mount, max_gap_s=args.max_gap, gaps=args.gaps)
     except (LogFormatError, ConfigError) as exc:
-        message = _cli_hints(str(exc))
+        message = cli_advice(str(exc), "replay")
         if str(args.log) not in message:
             message = f"{args.log}: {message}"
         raise type(exc)(message) from None

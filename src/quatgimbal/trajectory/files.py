@@ -58,7 +58,7 @@ from .sequence import Sequence
 from .spline import Waypoints
 from .timing import linear, min_jerk, scurve, trapezoid
 
-__all__ = ["parse_trajectory"]
+__all__ = ["parse_trajectory", "pose_near"]
 
 TIMINGS = ("linear", "min_jerk", "trapezoid", "scurve")
 POSE_KEYS = ("euler_deg", "quat_xyzw", "quat_wxyz", "look_at", "look_at_point")
@@ -81,7 +81,7 @@ def parse_trajectory(data: dict, path, chain=None) -> Sequence:
     description = top.get("description", str, "")
     start_table = top.table("start", required=False)
     cursor = None if start_table is None else _pose(start_table, chain, finish=True)
-    segments = []
+    segments, poses, start = [], [], 0.0
     for i, item in enumerate(top.get("moves", list, [])):
         t = Table(path, f"moves[{i}]", item)
         target = _pose(t, chain)
@@ -91,11 +91,15 @@ def parse_trajectory(data: dict, path, chain=None) -> Sequence:
             t.fail("a move needs a start pose: add a [start] table before the first move")
         move = _build(t, lambda: Move(cursor, target, law))
         segments.append(move)
+        start += move.duration
+        poses.append((start, _label(t)))
         cursor = move.q1
     raw_points = top.get("waypoints", list, [])
     path_table = top.table("path", required=False)
     if raw_points:
-        segments.append(_waypoint_path(top, path, raw_points, path_table, cursor, chain))
+        waypoints, tables = _waypoint_path(top, path, raw_points, path_table, cursor, chain)
+        segments.append(waypoints)
+        poses += [(start + float(t_k), _label(t)) for t_k, t in zip(waypoints.times, tables) if t is not None]
     elif path_table is not None:
         path_table.fail("a [path] table needs [[waypoints]]")
     top.finish()
@@ -106,7 +110,28 @@ def parse_trajectory(data: dict, path, chain=None) -> Sequence:
     except ValueError as exc:  # pragma: no cover - segments are built end to start
         raise ConfigError(f"{path}: {exc}") from None
     sequence.name, sequence.description, sequence.path = name, description, path
+    sequence.poses = poses
     return sequence
+
+
+def _label(t: Table) -> str:
+    """``waypoints[2] (euler_deg = [90, -30, 10])``: a pose table and what it asks for."""
+    key = next(k for k in POSE_KEYS if k in t.data)
+    return f"{t.key} ({key} = {t.data[key]})"
+
+
+def pose_near(sequence, t: float) -> str:
+    """The poses of a parsed trajectory file around time ``t`` (s of the trajectory), for a
+    message: ``"between waypoints[1] (...) at 1.5 s and waypoints[2] (...) at 3 s"``."""
+    poses = getattr(sequence, "poses", [])
+    after = next((k for k, (t_k, _) in enumerate(poses) if t_k >= t - 1e-9), None)
+    if after is None:
+        return f"after {poses[-1][1]}" if poses else "in the trajectory"
+    t_after, label = poses[after]
+    if abs(t_after - t) < 1e-6 or after == 0:
+        return f"{'at' if abs(t_after - t) < 1e-6 else 'before'} {label} ({t_after:.6g} s)"
+    t_before, before = poses[after - 1]
+    return f"between {before} at {t_before:.6g} s and {label} at {t_after:.6g} s"
 
 
 def _build(table: Table, make):
@@ -143,9 +168,19 @@ def _pose(t: Table, chain, finish: bool = False) -> np.ndarray:
             t.fail(f"expected a nonzero {'direction' if key == 'look_at' else 'point (the gimbal is at the origin)'}"
                    f", got {direction.tolist()}", key)
         q = _look_at(t, key, direction, chain)
+    if chain is not None and key in ("euler_deg", "quat_xyzw", "quat_wxyz"):
+        _check_reachable(t, key, q, chain)
     if finish:
         t.finish()
     return q
+
+
+def _check_reachable(t: Table, key: str, q: np.ndarray, chain) -> None:
+    """A pose the joints cannot reach fails at its own table, naming what it asks for."""
+    try:
+        chain.inverse(q)
+    except ValueError as exc:  # ReachabilityError is a ValueError
+        t.fail(f"{key} = {t.data[key]} is out of reach: {exc}", key)
 
 
 def _look_at(t: Table, key: str, direction: np.ndarray, chain) -> np.ndarray:
@@ -192,6 +227,7 @@ def _timing(t: Table, default_kind: str | None):
 
 
 def _waypoint_path(top: Table, path: Path, raw_points: list, options: Table | None, cursor, chain):
+    """The Waypoints segment, and the table of each of its points (None: the start cursor)."""
     points, times = [], []
     for i, item in enumerate(raw_points):
         t = Table(path, f"waypoints[{i}]", item)
@@ -238,7 +274,7 @@ def _waypoint_path(top: Table, path: Path, raw_points: list, options: Table | No
             if value is not None:
                 opts.fail("the waypoints have t_s, so the path takes no limits (give one or the other)", key)
         return _build(opts, lambda: Waypoints(np.array(qs), np.array(times), mode=mode,
-                                              timing=timing or "min_jerk"))
+                                              timing=timing or "min_jerk")), tables
     for key, value in (("max_rate_dps", rate), ("max_accel_dps2", accel)):
         if value is None:
             opts.fail("the waypoints have no t_s, so the path needs max_rate_dps and max_accel_dps2", key)
@@ -247,4 +283,4 @@ def _waypoint_path(top: Table, path: Path, raw_points: list, options: Table | No
                   "acceleration)", "max_jerk_dps3")
     return _build(opts, lambda: Waypoints(
         np.array(qs), max_rate=math.radians(rate), max_accel=math.radians(accel), mode=mode,
-        max_jerk=None if jerk is None else math.radians(jerk)))
+        max_jerk=None if jerk is None else math.radians(jerk))), tables

@@ -337,7 +337,9 @@ def _solve(chain, q, near, tau):
                 except ReachabilityError as first:
                     error, where = first, float(tk)
                     break
-    raise ReachabilityError(f"joint_trajectory: at t = {where:.4f} s of the trajectory: {error}") from None
+    failure = ReachabilityError(f"joint_trajectory: at t = {where:.4f} s of the trajectory: {error}")
+    failure.t = where  # s of the trajectory: a caller may name what the trajectory asks for there
+    raise failure from None
 
 
 def continuous_inverse(chain, qs, near=None, *, solve=None) -> np.ndarray:
