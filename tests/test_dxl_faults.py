@@ -240,3 +240,32 @@ def test_fault_during_a_loop_run_is_recorded_and_the_policy_applied(tmp_path):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["stopped_by"].startswith("error: pitch (ID 3): overload")
     assert summary["ticks"] == 20  # the read of tick 21 saw the Alert
+
+
+def test_shutdown_writes_after_a_ctrl_c_inside_an_sdk_transaction():
+    """Ctrl-C lands while the SDK waits for a reply (here: a silent servo's timeout); the
+    port handler is left "in use", and the close's torque-off must still go out."""
+    import signal
+
+    cfg = dxl_config(XM430, safety={"on_exit": "torque_off"})
+    with opened(cfg) as (emu, gimbal):
+        gimbal.torque(True)
+        assert torques(emu) == [1, 1, 1]
+        emu.silence(2)
+
+        def ctrl_c(signum, frame):
+            raise KeyboardInterrupt
+
+        previous = signal.signal(signal.SIGALRM, ctrl_c)
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0.03)  # the read waits ~100 ms for servo 2
+            with pytest.raises(KeyboardInterrupt):
+                for _ in range(100):
+                    gimbal.read()
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+        emu.unsilence(2)
+        gimbal.close()
+        assert wait_for(lambda: torques(emu) == [0, 0, 0])
+        assert gimbal.bus_stats.interrupted == 1

@@ -100,7 +100,8 @@ def latency_advice(port_name: str, adapter_ms: int, configured_ms: int, sysfs: P
 
 @dataclass
 class BusStats:
-    """Counters of one bus since it was opened (every retry counts its cause)."""
+    """Counters of one bus since it was opened (every retry counts its cause;
+    ``interrupted``: transactions cut short, e.g. by Ctrl-C, whose port state was reset)."""
 
     transactions: int = 0
     retries: int = 0
@@ -112,6 +113,7 @@ class BusStats:
     fast_sync_reads: int = 0
     sync_reads: int = 0
     sync_writes: int = 0
+    interrupted: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -234,9 +236,17 @@ class Bus:
             raise BackendError(self.lost)
         if self._port is None:
             raise BackendError(f"the bus {self.where()} is closed")
+        port = self._port
+        if port.is_using:
+            # A transaction was cut short (Ctrl-C while the SDK waited for a reply): one bus is
+            # one thread, so nothing else uses the port. Without this every later packet,
+            # the shutdown writes included, is refused with COMM_PORT_BUSY.
+            port.is_using = False
+            self._call(port.clearPort)  # the interrupted reply's bytes are not this one's
+            self.stats.interrupted += 1
         self._sdk.port_handler.LATENCY_TIMER = self.latency_timer_ms
         self.stats.transactions += 1
-        return self._port, self._ph
+        return port, self._ph
 
     def _port_lost(self, exc: BaseException) -> BackendError:
         self.lost = (f"lost serial port {self.port_name} ({exc}): the adapter was unplugged or the port closed; "
