@@ -186,3 +186,25 @@ def one_line(capsys) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     return err.strip()
+
+
+def test_a_run_through_five_percent_packet_loss_records_the_bus_health(tmp_path, capsys):
+    proc, port = start_emulator("--config", "configs/dxl-3axis-xm430.toml", "--drop", "0.05", "--seed", "7")
+    try:
+        out = tmp_path / "run"
+        code = main(["run", TRAJECTORY, "--config", str(host_config(tmp_path)), "--port", port, "--out", str(out)])
+        assert code == 0, capsys.readouterr().err
+    finally:
+        stop(proc)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped_by"] == "end"
+    bus = summary["bus"]
+    assert bus["port"] == port and bus["baud"] == 1_000_000
+    servos = bus["servos"]
+    assert list(servos) == ["yaw (ID 1)", "roll (ID 2)", "pitch (ID 3)"]
+    for health in servos.values():
+        assert health["transactions"] > 100 and health["worst_latency_ms"] > 0.0
+    # a dropped reply is a timeout of that servo, then a retry
+    assert sum(h["timeouts"] for h in servos.values()) >= 10
+    assert sum(h["retries"] for h in servos.values()) >= sum(h["timeouts"] for h in servos.values())
+    assert bus["totals"]["timeouts"] >= 10

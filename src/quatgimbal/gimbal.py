@@ -109,6 +109,11 @@ class Gimbal(ABC):
         raise BackendError(f"{type(self).__name__}: this backend cannot move its base; base motion needs the "
                            f"simulator (a config with backend.kind = 'sim')")
 
+    def bus_health(self) -> dict | None:
+        """Per-servo bus counters (transactions, retries, timeouts, CRC errors, worst reply
+        latency) where there is a bus; None for the simulator. A record keeps it."""
+        return None
+
     def hold_healthy(self) -> list[str]:
         """After a fault: keep the servos that still work holding, release the faulted ones.
         Returns the joints that hold. A backend that cannot tell them apart holds all."""

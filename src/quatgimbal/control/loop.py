@@ -169,9 +169,15 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
                            time_scaling=_jsonable_report(joint_traj.report),
                            wall_time=time.perf_counter() - wall_start)
         if record is not None:
-            record.close(run_summary(result, config, rate_hz, extra_summary))
+            record.close(run_summary(result, config, rate_hz, _with_bus_health(extra_summary, gimbal)))
             result.error = record.stats.as_dict()
     return result
+
+
+def _with_bus_health(extra: dict | None, gimbal) -> dict | None:
+    """``extra`` plus ``"bus"``: the gimbal's per-servo bus health, where it has a bus."""
+    health = getattr(gimbal, "bus_health", lambda: None)()
+    return {**(extra or {}), "bus": health} if health else extra
 
 
 def _joint_trajectory(trajectory, chain, rate_hz: float, start_angles):

@@ -300,6 +300,16 @@ class DynamixelGimbal(Gimbal):
         """Bus counters since open: transactions, retries, timeouts, CRC / length errors."""
         return self._bus.stats
 
+    def bus_health(self) -> dict:
+        """The bus's health for a record: port, baud, the totals (``BusStats``) and per
+        configured servo (``"pitch (ID 3)"``) its ``ServoHealth``."""
+        from dataclasses import asdict
+
+        health = self._bus.health
+        return {"port": self._bus.port_name, "baud": self._bus.baud, "totals": self._bus.stats.as_dict(),
+                "servos": {self._bus.label(s.id): asdict(health[s.id]) if s.id in health else None
+                           for s in self._servos}}
+
     def now(self) -> float:
         """Seconds since the gimbal was opened (``time.monotonic``)."""
         return time.monotonic() - self._t0

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import termios
+import time
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -119,6 +120,33 @@ class BusStats:
         return asdict(self)
 
 
+@dataclass
+class ServoHealth:
+    """One servo's bus health since the bus opened: ``transactions`` it was asked in,
+    ``retries`` (attempts after a failed one), ``timeouts`` (no reply), ``crc_errors`` (its
+    reply, or the instruction it heard, corrupted or cut short), ``worst_latency_ms`` (the
+    longest time from sending an instruction to its reply, retries not included)."""
+
+    transactions: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    crc_errors: int = 0
+    worst_latency_ms: float = 0.0
+
+    def note(self, attempt: int, outcome: str, latency_s: float) -> None:
+        """One attempt's ``outcome`` for this servo: "ok", "timeout" or a garbled kind."""
+        if attempt == 0:
+            self.transactions += 1
+        else:
+            self.retries += 1
+        if outcome == "ok":
+            self.worst_latency_ms = max(self.worst_latency_ms, latency_s * 1000.0)
+        elif outcome == "timeout":
+            self.timeouts += 1
+        else:
+            self.crc_errors += 1
+
+
 class Reply:
     """A servo's answer to a read: ``error`` is its ERR byte, ``data`` the bytes read."""
 
@@ -147,6 +175,8 @@ class Bus:
         self.retries = retries
         self.labels = dict(labels or {})
         self.stats = BusStats()
+        #: {servo ID: ServoHealth} of every servo a transaction addressed
+        self.health: dict[int, ServoHealth] = {}
         self.lost: str | None = None
         self._sdk = _import_sdk()
         self._port = None
@@ -327,8 +357,10 @@ class Bus:
         ``params`` is the number of parameter bytes the status must carry."""
         sdk = self._sdk
         failure = "timeout"
-        for _ in self._attempts():
+        health = self.health.setdefault(servo_id, ServoHealth())
+        for attempt in self._attempts():
             port, ph = self._begin()
+            sent = time.perf_counter()
             result = self._call(ph.txPacket, port, list(txpacket))
             if result != sdk.COMM_SUCCESS:
                 port.is_using = False
@@ -338,10 +370,13 @@ class Bus:
             packet, result = self._receive_one(port, ph, servo_id, params)
             if result != sdk.COMM_SUCCESS:
                 failure = self._classify(result, packet)
+                health.note(attempt, failure, 0.0)
                 continue
             if self._check_error(servo_id, packet[_ERR], what):
                 failure = "instruction crc"
+                health.note(attempt, failure, 0.0)
                 continue
+            health.note(attempt, "ok", time.perf_counter() - sent)
             return packet
         if failure == "timeout":
             raise self._no_answer([servo_id])
@@ -440,7 +475,12 @@ class Bus:
         for attempt in self._attempts():
             last_retry = attempt > 0 and attempt == self.retries
             read = self._fast_read_once if fast and not last_retry else self._sync_read_once
+            sent = time.perf_counter()
             got, failures = read(pending, address, size)
+            latency = time.perf_counter() - sent
+            for servo_id in pending:
+                outcome = "ok" if servo_id in got else failures.get(servo_id, "timeout")
+                self.health.setdefault(servo_id, ServoHealth()).note(attempt, outcome, latency)
             replies.update(got)
             pending = [i for i in pending if i not in replies]
             if not pending:
