@@ -35,7 +35,9 @@ _CLI_ADVICE = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"),
                ("pass angle_unit='deg' or 'rad'", "pass --angle-unit deg or --angle-unit rad"),
                ("declare time_unit='ms', 'us' or 'ns' (or 's' if that is right)",
                 "pass --time-unit ms, us or ns (or s if that is right)"),
-               ("(pass norm_tol= to accept it)", "(or --drop-bad to skip such samples)"))
+               ("(pass norm_tol= to accept it)", "(or --drop-bad to skip such samples)"),
+               ("pass angle_unit='deg'", "pass --angle-unit deg"), ("pass angle_unit='rad'", "pass --angle-unit rad"),
+               ("with mount=", "with --mount X Y Z W"), ("tare='full'", "--tare full"))
 _CLAMP = "or pass policy='clamp' to clamp and get a ClampReport"
 
 

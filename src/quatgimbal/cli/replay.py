@@ -5,6 +5,7 @@ and what the limits policy changed, renders the plot (and a video on ``--video``
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 from .. import config as config_module
@@ -66,6 +67,8 @@ def replay_command(args) -> int:
     path = smooth_path(prepared)
     out = record_folder(args, "replay")
     print(describe(log, prepared))
+    for warning in log.meta.get("warnings", []) + prepared.report["warnings"]:
+        print(f"quatgimbal: warning: {cli_advice(warning, 'replay')}", file=sys.stderr)
     summary = {"replay": {"mode": args.mode, "log": {"source": log.source, "format": log.format,
                                                       "frame": log.frame, "samples": len(log),
                                                       "duration_s": log.duration, "dropped": log.dropped,

@@ -40,6 +40,8 @@ TARES = ("none", "yaw", "full")
 GAP_POLICIES = ("error", "hold", "cut")
 #: s: a longer gap between two samples is an error unless ``gaps`` says hold or cut
 DEFAULT_MAX_GAP_S = 1.0
+#: degrees from level at the start beyond which a replay warns (a sensor mounted on its side?)
+LEVEL_WARNING_DEG = 45.0
 #: resampled targets one replay may allocate (about 80 MB of quaternions; 1.4 h at 200 Hz)
 MAX_SAMPLES = 1_000_000
 
@@ -90,6 +92,12 @@ def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "nativ
     tau = np.minimum(start + u * speed, end)
     q_out, held = _resample(t, q, tau, gap_hold_s)
 
+    tilt = _tilt_deg(q_out[0])
+    warnings = []
+    if tilt > LEVEL_WARNING_DEG and tare != "full":
+        warnings.append(f"the log starts {tilt:.0f}° from level (its z axis {tilt:.0f}° off the world's up): a "
+                        f"sensor mounted on its side or upside down? give its mounting with mount=, or replay "
+                        f"relative to the start with tare='full'")
     tare_q = quat.identity()
     heading = None
     if tare == "yaw":
@@ -111,6 +119,7 @@ def prepare(log: OrientationLog, *, frame_map: str = "auto", world: str = "nativ
         "gap_hold_s": gap_hold_s, "gaps": held, "max_gap_s": max_gap_s, "long_gaps": long_gaps,
         "long_gap_policy": gaps,
         "tare": tare, "tare_q": tare_q.tolist(), "initial_heading_rad": heading,
+        "initial_tilt_deg": tilt, "warnings": warnings,
     }
     return Prepared(u, q_out, report)
 
@@ -216,6 +225,12 @@ def _resample(t: np.ndarray, q: np.ndarray, tau: np.ndarray, gap_hold_s: float):
         j = i[between]
         before[between] = quat.slerp(before[between], np.take(q, j + 1, axis=0), f[between])
     return before, gaps
+
+def _tilt_deg(q0: np.ndarray) -> float:
+    """Degrees between the body z axis of ``q0`` and the world's up (0: level)."""
+    z = quat.rotate(q0, np.array([0.0, 0.0, 1.0]))
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(z[2])))))
+
 
 def _heading(q0: np.ndarray, source: str) -> float:
     """Heading (rad, about the world's z, from x) of the body x axis of ``q0``."""

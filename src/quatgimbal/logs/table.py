@@ -28,6 +28,7 @@ yaw, then pitch, then roll about the moving axes; roll is about x, pitch y, yaw 
 from __future__ import annotations
 
 import json
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -408,9 +409,42 @@ def rows_to_log(rows: Rows, *, source, fmt: str, frame: str, time_unit=None, ang
                 f"(got {angle_unit!r})")
         q = euler_to_quat(rows.values[:, 1:4], euler_seq, angle_unit)
         info.update(euler_seq=euler_seq, angle_unit=angle_unit)
+        info["warnings"] = unit_warnings(rows.values[:, 0] * TIME_UNITS[time_unit], rows.values[:, 1:4], angle_unit)
     return build_log(rows.values[:, 0], q, where=Where(source, "line ", rows.lines), fmt=fmt, frame=frame,
                      meta=info, time_scale=TIME_UNITS[time_unit], on_bad=on_bad, norm_tol=norm_tol,
                      pre_dropped={"unparsable": rows.unparsable} if rows.unparsable else None)
+
+
+#: rad: an angle column beyond this is degrees read as radians (no attitude angle exceeds a turn)
+RAD_RANGE_MAX = 2 * math.pi * 1.05
+#: rad/s: an implied rate beyond this is degrees read as radians (~2900 °/s)
+RAD_RATE_MAX = 50.0
+#: degrees whose every value lies within ±π yet that move this much look like radians
+DEG_LOOKS_RAD_SPAN = 0.3
+
+
+def unit_warnings(t, angles, angle_unit: str) -> list[str]:
+    """Warnings when Euler angle columns (N, 3) read in ``angle_unit`` look like the other
+    unit: radians beyond a turn or turning faster than RAD_RATE_MAX, or "degrees" that all
+    stay within ±π while they move."""
+    a = np.asarray(angles, float)
+    good = np.isfinite(a).all(axis=1) & np.isfinite(t)
+    a, t = a[good], np.asarray(t, float)[good]
+    if a.shape[0] < 2:
+        return []
+    reach = float(np.abs(a).max())
+    if angle_unit == "rad":
+        steps = np.diff(t)
+        moving = steps > 0
+        rate = float((np.abs(np.diff(a, axis=0))[moving] / steps[moving, None]).max()) if moving.any() else 0.0
+        if reach > RAD_RANGE_MAX or rate > RAD_RATE_MAX:
+            return [f"the angle columns, read as radians, reach {reach:.4g} rad ({math.degrees(reach):.4g}°) and "
+                    f"turn at up to {rate:.4g} rad/s ({math.degrees(rate):.4g}°/s): they look like degrees; "
+                    f"if so, pass angle_unit='deg'"]
+    elif reach <= math.pi + 1e-3 and float(np.ptp(a, axis=0).max()) > DEG_LOOKS_RAD_SPAN:
+        return [f"the angle columns, read as degrees, all stay within ±{reach:.4g}° while they move: they look "
+                f"like radians; if so, pass angle_unit='rad'"]
+    return []
 
 
 def read(path, *, columns=None, time_unit=None, angle_unit=None, euler_seq="ZYX", delimiter=None,
