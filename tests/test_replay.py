@@ -21,7 +21,7 @@ from quatgimbal import quaternion as quat
 from quatgimbal.cli import main
 from quatgimbal.logs import read_log, to_gimbal_base
 from quatgimbal.cli.plot import read_run
-from shared_logs import LOGS, real
+from shared_logs import real
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).parent / "fixtures" / "logs"
@@ -328,27 +328,35 @@ def malformed_cases(tmp_path):
         ("junk_dataflash", junk, [], "does not start like"),
         ("columns_on_binary", junk, ["--format", "ulog", "--columns", "t,qw,qx,qy,qz"], "columns"),
     ]
-    px4 = LOGS / "px4_cubeorange_small.ulg"
-    if px4.exists():
-        truncated = tmp_path / "truncated.ulg"
-        truncated.write_bytes(px4.read_bytes()[:3000])
-        cases.append(("truncated_ulog", truncated, [], "truncated.ulg"))
-    bag = LOGS / "ros1_jackal_imu.bag"
-    if bag.exists():
-        cases.append(("bag_without_topic", bag, [], "/imu/data"))
-        cases.append(("bag_missing_topic", bag, ["--topic", "/nope"], "/nope"))
     return cases
+
+
+def assert_one_line_naming(capsys, tmp_path, name, path, options, phrase):
+    code, _, err = replay(capsys, path, tmp_path / "out", *options)
+    assert code == 2, f"{name}: exit {code}"
+    assert err.count("\n") == 1 and err.startswith("quatgimbal: error: "), f"{name}: {err!r}"
+    assert str(path) in err, f"{name}: the message does not name {path}: {err!r}"
+    assert phrase in err, f"{name}: {phrase!r} not in {err!r}"
 
 
 def test_other_malformed_inputs_give_one_line_naming_the_file(capsys, tmp_path):
     pytest.importorskip("pyulog")
     pytest.importorskip("rosbags")
     for name, path, options, phrase in malformed_cases(tmp_path):
-        code, _, err = replay(capsys, path, tmp_path / "out", *options)
-        assert code == 2, f"{name}: exit {code}"
-        assert err.count("\n") == 1 and err.startswith("quatgimbal: error: "), f"{name}: {err!r}"
-        assert str(path) in err, f"{name}: the message does not name {path}: {err!r}"
-        assert phrase in err, f"{name}: {phrase!r} not in {err!r}"
+        assert_one_line_naming(capsys, tmp_path, name, path, options, phrase)
+
+
+def test_a_truncated_real_ulog_gives_one_line(capsys, tmp_path):
+    truncated = tmp_path / "truncated.ulg"
+    truncated.write_bytes(real("px4_cubeorange_small.ulg").read_bytes()[:3000])
+    assert_one_line_naming(capsys, tmp_path, "truncated_ulog", truncated, [], "truncated.ulg")
+
+
+@pytest.mark.parametrize("options, phrase", [([], "/imu/data"), (["--topic", "/nope"], "/nope")],
+                         ids=["without_topic", "missing_topic"])
+def test_a_real_bag_and_a_wrong_topic_give_one_line(capsys, tmp_path, options, phrase):
+    bag = real("ros1_jackal_imu.bag")
+    assert_one_line_naming(capsys, tmp_path, "bag", bag, options, phrase)
 
 
 def test_option_errors(capsys, tmp_path):

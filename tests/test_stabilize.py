@@ -77,6 +77,32 @@ def test_px4_level_stabilization_cuts_the_camera_tilt(capsys, tmp_path):
     assert "target_q = desired camera orientation (world)" in summary["base_mode"]["columns"]
 
 
+@pytest.fixture
+def rocking_log(tmp_path) -> Path:
+    """A synthetic vehicle log for base mode without the shared real logs (CI): 4 s at
+    100 Hz of a boat-like roll (8°, 0.5 Hz) and pitch (5°, 0.3 Hz) with a slow heading
+    drift, as w, x, y, z quaternion columns in FLU->ENU."""
+    t = np.arange(400) * 0.01
+    q = quat.from_euler("ZYX", np.stack([0.1 * t, np.radians(5) * np.sin(2 * np.pi * 0.3 * t),
+                                         np.radians(8) * np.sin(2 * np.pi * 0.5 * t)], axis=1))
+    path = tmp_path / "rocking.csv"
+    rows = [f"{tk:.2f},{w:.9f},{x:.9f},{y:.9f},{z:.9f}" for tk, (x, y, z, w) in zip(t, q)]
+    path.write_text("t,qw,qx,qy,qz\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def test_synthetic_rocking_level_stabilization_cuts_the_tilt(capsys, tmp_path, rocking_log):
+    c, text, summary = base_replay(capsys, rocking_log, tmp_path / "run", "--frame", "FLU:ENU")
+    log = read_log(rocking_log, frame="FLU->ENU")
+    expected = np.sqrt(np.mean(tilt_deg(to_gimbal_base(log.q, log.frame)) ** 2))
+    assert c["unstabilized_rms_deg"] == pytest.approx(expected, rel=0.05)
+    assert c["ratio_db"] < -10.0 and f"{c['ratio_db']:.1f} dB" in text
+    assert summary["stopped_by"] == "end"
+    run = read_run(tmp_path / "run")
+    tracked = run["t"] >= 0.0
+    assert math.sqrt(np.mean(run["error_deg"][tracked] ** 2)) == pytest.approx(c["stabilized_rms_deg"], rel=1e-6)
+
+
 def test_px4_lock_holds_all_three_axes(capsys, tmp_path):
     path = real("px4_cubeorange_small.ulg", "pyulog")
     c, _, _ = base_replay(capsys, path, tmp_path / "run", "--stabilize", "lock")
