@@ -177,3 +177,16 @@ def test_a_failed_run_leaves_no_empty_default_folder(tmp_path, monkeypatch, caps
     assert main(["move", "--euler", "0", "0", "170"]) == 2  # roll 170° is out of reach: found after the folder
     assert "out of reach" in capsys.readouterr().err
     assert list((tmp_path / "runs").iterdir()) == []
+
+
+def test_the_ctrl_c_line_fits_the_command(tmp_path):
+    import argparse
+
+    from quatgimbal.cli.app import interrupted
+
+    assert interrupted(argparse.Namespace(command="scan")) == "scan interrupted; nothing was written to the servos"
+    assert "run it again" in interrupted(argparse.Namespace(command="reboot"))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    line = interrupted(argparse.Namespace(command="move", record_folder=empty))
+    assert line == "move interrupted before the run started; nothing was recorded" and not empty.exists()

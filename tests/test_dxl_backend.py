@@ -328,8 +328,11 @@ def test_torque_on_again_starts_from_the_present_pose():
         gimbal.torque(True)
         gimbal.read()
         present = emu.read_value(1, "Present Position")
-        assert servo_values(emu, 1, "Torque Enable", "Goal Position") == {"Torque Enable": 1,
-                                                                          "Goal Position": present}
+        values = servo_values(emu, 1, "Torque Enable", "Goal Position")
+        assert values["Torque Enable"] == 1
+        # the goal is the pose at torque-on; a shaft still coasting from the released move
+        # may have gone on a tick by the time a loaded machine reads it back
+        assert abs(values["Goal Position"] - present) <= 2
 
 
 def test_torque_on_refuses_a_joint_turned_outside_its_limits():

@@ -158,8 +158,9 @@ def register(sub) -> None:
     add_run_options(p, "move")
     p.set_defaults(func=move)
 
-    p = sub.add_parser("run", help="play a trajectory file (TOML, see configs/trajectories/)")
-    p.add_argument("trajectory", help="trajectory TOML file")
+    p = sub.add_parser("run", help="play a trajectory file (TOML) or a shipped trajectory by name")
+    p.add_argument("trajectory", help="a trajectory TOML file, or a shipped one's name (`quatgimbal configs` "
+                                      "lists them: demo, euler, ...)")
     add_run_options(p, "run")
     p.set_defaults(func=run_file)
 
