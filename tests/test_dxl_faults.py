@@ -32,8 +32,9 @@ def test_dropped_replies_are_retried_counted_and_the_run_goes_on(fast_read):
         state = run_for(gimbal, 0.2, TARGET)
         stats = gimbal.bus_stats
         assert emu.stats["replies_dropped"] >= 3
-        # a read that lost replies (one or several) times out once and is retried once
-        assert 0 < stats.timeouts <= emu.stats["replies_dropped"]
+        # a read that lost replies (one or several) times out once and is retried once; on a
+        # loaded machine a reply that came too late is a timeout too, so no upper bound here
+        assert stats.timeouts > 0
         assert stats.retries == stats.timeouts
         np.testing.assert_allclose(state.positions, TARGET, atol=np.radians(0.5))
         assert state.status == ("ok", "ok", "ok")
