@@ -7,13 +7,15 @@ import shutil
 from pathlib import Path
 
 from .options import add_config
+from .views import add_view_options
 from .paths import project_path
 
 DEMO_TRAJECTORY = "configs/trajectories/demo.toml"
 VIDEO_FPS = 20
 
 
-def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool = True) -> int:
+def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool = True, views_args=None) -> int:
+    """The demo; ``views_args`` (the parsed flags) ask for ``--rerun`` / ``--viewer`` views."""
     from .. import config as config_module
     from .output import print_summary
     from ..errors import ConfigError
@@ -23,43 +25,50 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
     from .progress import ProgressBar
     from ..backends import open_gimbal
     from ..config import load_trajectory
+    from .views import RunViews, gimbal_options
 
     cfg = config_module.load(config_path)
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: the demo runs on the simulator; pass a config with backend.kind = 'sim'")
     chain = Chain.from_config(cfg)
     trajectory = load_trajectory(project_path(DEMO_TRAJECTORY), chain=chain)
+    options = gimbal_options(views_args, cfg)
     if out.exists():
         shutil.rmtree(out)
     bar = ProgressBar("demo")
-    with open_gimbal(cfg) as gimbal:
-        observers = []
+    with open_gimbal(cfg, **options) as gimbal:
+        views = RunViews(views_args, cfg, chain, name=f"demo {out.name}")
+        observers = views.observers(gimbal)
         recorder = None
         if video:
             from ..sim.render import VideoRecorder
 
             recorder = VideoRecorder(gimbal, out / "video.mp4", fps=VIDEO_FPS)
             observers.append(recorder)
+        completed = False
         try:
             result = run(trajectory, gimbal, chain, rate_hz, out=out, config=cfg,
                          observers=observers, progress=bar,
                          extra_summary={"trajectory": str(DEMO_TRAJECTORY)})
+            completed = True
         finally:
             bar.close()
             if recorder is not None:
                 recorder.close()
+            views.finish(out, completed=completed)
     plot = plot_run(out, title=f"quatgimbal demo on {cfg.name}")
     print(f"quatgimbal demo: {cfg.description}")
     print_summary(result)
     print(f"  plot: {plot}")
     if recorder is not None:
         print(f"  video: {recorder.path} ({recorder.frames} frames)")
+    views.report()
     return 0
 
 
 def _demo_command(args) -> int:
     return run_demo(config_path=project_path(args.config), out=Path(args.out), rate_hz=args.rate,
-                    video=not args.no_video)
+                    video=not args.no_video, views_args=args)
 
 
 def register(sub) -> None:
@@ -69,4 +78,5 @@ def register(sub) -> None:
     p.add_argument("--out", default="runs/demo", help="record folder (default: runs/demo)")
     p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
     p.add_argument("--no-video", action="store_true", help="skip the video (faster)")
+    add_view_options(p)
     p.set_defaults(func=_demo_command)

@@ -15,8 +15,9 @@ from .output import print_summary
 
 
 def open_for_run(args):
-    """Load ``args.config`` and open its gimbal, applying --port / --realtime overrides."""
+    """Load ``args.config`` and open its gimbal, applying --port / --realtime / --viewer."""
     from .paths import project_path
+    from .views import gimbal_options
     from ..backends import open_gimbal
     from ..kinematics import Chain
 
@@ -28,28 +29,36 @@ def open_for_run(args):
         options["port"] = args.port
     if getattr(args, "realtime", False) and cfg.backend.kind == "sim":
         options["realtime"] = True
+    options.update(gimbal_options(args, cfg))
     return cfg, Chain.from_config(cfg), open_gimbal(cfg, **options)
 
 
-def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None):
-    """Open the gimbal, run ``trajectory`` with a progress bar, print the summary."""
+def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None, look_distance=1.0):
+    """Open the gimbal, run ``trajectory`` with a progress bar (and the views the flags ask
+    for, see :mod:`quatgimbal.cli.views`), print the summary."""
     from .paths import default_out
     from ..control.loop import run
     from .progress import ProgressBar
+    from .views import RunViews
 
     cfg, chain, gimbal = open_for_run(args)
-    if callable(trajectory):
-        trajectory = trajectory(chain)
     out = Path(out or args.out or default_out(command))
-    bar = ProgressBar(command)
     with gimbal:
+        if callable(trajectory):
+            trajectory = trajectory(chain)
+        views = RunViews(args, cfg, chain, name=f"{command} {out.name}", look_distance=look_distance)
+        bar = ProgressBar(command)
+        completed = False
         try:
             result = run(trajectory, gimbal, chain, args.rate, out=out, config=cfg,
-                         observers=[o(gimbal) for o in observers], progress=bar,
+                         observers=[o(gimbal) for o in observers] + views.observers(gimbal), progress=bar,
                          extra_summary=extra_summary)
+            completed = True
         finally:
             bar.close()
+            views.finish(out, completed=completed)
     print_summary(result)
+    views.report()
     return result
 
 
@@ -77,7 +86,8 @@ def move(args):
         q0 = chain.forward(np.zeros(chain.n))
         return tr.Move(q0, q1, _timing(args, q0, q1))
 
-    play(build, args, "move")
+    look_distance = float(np.linalg.norm(args.look_at)) if args.look_at is not None else 1.0
+    play(build, args, "move", look_distance=look_distance)
     return 0
 
 

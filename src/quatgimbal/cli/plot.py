@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import LogFormatError, MissingDependency
 from ..control.record import QUAT
+from .paths import project_path
 
 
 def read_run(folder: Path) -> dict[str, np.ndarray]:
@@ -72,7 +73,47 @@ def plot_run(folder: Path, title: str | None = None) -> Path:
     return out
 
 
+def rerun_from_record(folder: Path, rrd: Path, config_path: str | None = None) -> int:
+    """Write the Rerun recording ``rrd`` of the record in ``folder`` (entity paths in
+    :mod:`quatgimbal.viz.rerun_log`); the gimbal model from ``config_path`` or else the
+    config the run's ``summary.json`` names. Returns the rows (ticks) logged."""
+    from .. import config as config_module
+    from ..kinematics import Chain
+    from ..viz.geometry import geometry_for
+    from ..viz.rerun_log import RerunLog, open_stream
+
+    cfg = config_module.load(project_path(config_path or _recorded_config(folder)))
+    chain = Chain.from_config(cfg)
+    columns = read_run(folder)
+    missing = [f"{kind}_{j}_rad" for j in chain.names for kind in ("cmd", "meas") if f"{kind}_{j}_rad" not in columns]
+    if missing:
+        raise LogFormatError(f"{Path(folder) / 'run.csv'}: header: no {', '.join(missing)} columns for the joints of "
+                             f"{cfg.path} ({', '.join(chain.names)}); pass the run's config with --config")
+    rec, _ = open_stream(file=rrd, name=f"record {Path(folder).name}")
+    log = RerunLog(rec, chain, geometry_for(cfg))
+    try:
+        return log.log_record(columns)
+    finally:
+        log.close()
+
+
+def _recorded_config(folder: Path) -> str:
+    """The config path a run's ``summary.json`` names."""
+    from ..control.record import read_summary
+    from ..errors import ConfigError
+
+    try:
+        return read_summary(folder)["config"]["path"]
+    except (OSError, ValueError, KeyError):
+        raise ConfigError(f"{Path(folder) / 'summary.json'}: no config named there (missing or unreadable); "
+                          f"pass the run's gimbal config with --config") from None
+
+
 def _plot_command(args) -> int:
+    if args.rerun:
+        rows = rerun_from_record(Path(args.run_dir), Path(args.rerun), args.config)
+        print(f"rerun: {args.rerun} ({rows} ticks; open it with `rerun {args.rerun}`)")
+        return 0
     path = plot_run(Path(args.run_dir))
     print(f"plot: {path}")
     return 0
@@ -80,6 +121,9 @@ def _plot_command(args) -> int:
 
 def register(sub) -> None:
     """Add ``plot`` to the subcommands ``sub``."""
-    p = sub.add_parser("plot", help="plot a recorded run (writes RUN_DIR/plot.png)")
+    p = sub.add_parser("plot", help="plot a recorded run (writes RUN_DIR/plot.png, or a Rerun recording)")
     p.add_argument("run_dir")
+    p.add_argument("--rerun", metavar="FILE.rrd",
+                   help="write a Rerun recording of the run instead of plot.png (open it with `rerun FILE.rrd`)")
+    p.add_argument("--config", help="the run's gimbal config, for --rerun (default: the one summary.json names)")
     p.set_defaults(func=_plot_command)

@@ -120,6 +120,7 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
     from ..backends import open_gimbal
     from ..kinematics import Chain
     from .progress import ProgressBar
+    from .views import RunViews, gimbal_options
 
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: --mode base needs the simulator (the log moves the gimbal's base); this "
@@ -132,29 +133,39 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
         stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, chain.n == 2)
         return {**extra_summary, "replay": {**extra_summary.get("replay", {}), "stabilization": stabilization}}
 
-    recorder = None
+    recorder = views = None
+    view_options = gimbal_options(args, cfg)  # --rerun / --viewer: the stabilized run
     for name, hold in (("unstabilized", True), ("stabilized", False)):
         bar = ProgressBar(f"replay (base, {name})")
-        with open_gimbal(cfg, realtime=bool(getattr(args, "realtime", False))) as gimbal:
+        options = {"realtime": bool(getattr(args, "realtime", False)), **({} if hold else view_options)}
+        with open_gimbal(cfg, **options) as gimbal:
             observers = []
+            if not hold:
+                views = RunViews(args, cfg, chain, name=f"replay base {out.name}")
+                observers = views.observers(gimbal)
             if args.video and not hold:
                 from ..sim.render import VideoRecorder
 
                 recorder = VideoRecorder(gimbal, out / "video.mp4")
                 observers.append(recorder)
+            completed = False
             try:
                 runs[name] = run_base(gimbal, chain, path, args.rate, stabilize=args.stabilize, hold=hold,
                                       policy=policy, out=out / "unstabilized" if hold else out, config=cfg,
                                       progress=bar, observers=observers,
                                       extra_summary=extra_summary if hold else with_comparison)
+                completed = True
             finally:
                 bar.close()
                 if recorder is not None:
                     recorder.close()
+                if views is not None:
+                    views.finish(out, completed=completed)
     result = comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, chain.n == 2)
     print_comparison(result, runs["stabilized"])
     if recorder is not None:
         print(f"  video: {recorder.path} ({recorder.frames} frames)")
+    views.report()
     return result
 
 

@@ -205,6 +205,12 @@ class SimGimbal(Gimbal):
         self._refresh_schedule()
 
     @property
+    def viewer(self):
+        """The passive viewer's handle (``viewer=True``; its ``user_scn`` takes extra
+        geoms to draw, under ``viewer.lock()``), or None."""
+        return self._viewer
+
+    @property
     def viewer_running(self) -> bool:
         """True while the interactive viewer window (``viewer=True``) is open."""
         return self._viewer is not None and self._viewer.is_running()
