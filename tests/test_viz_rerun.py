@@ -161,3 +161,48 @@ def test_the_model_poses_are_mujocos_payload_orientation():
         assert abs(abs(float(np.dot(rots[k, -1], truth))) - 1.0) < 1e-9
         assert float(quat.angle_between(rots[k, -1], chain.forward(a))) < 1e-6
     np.testing.assert_allclose(trans[:, -1], 0.0, atol=1e-9)  # the axes meet at the camera
+
+
+def test_base_mode_replay_logs_the_moving_base_and_the_target_in_its_frame(tmp_path):
+    log = Path(__file__).parent / "fixtures" / "logs" / "table_wxyz.csv"
+    out, rrd = tmp_path / "base", tmp_path / "base.rrd"
+    assert main(["replay", str(log), "--frame", "FLU->ENU", "--mode", "base", "--rate", "100",
+                 "--out", str(out), "--rerun", str(rrd)]) == 0
+    ticks = read_summary(out)["ticks"]  # the stabilized run
+    rows, _, chunks = read_rrd(rrd)
+    assert set(rows) == expected_entities(live=True) and set(rows.values()) == {ticks}
+    _, base_q = column(chunks, RL.ROOT, "Transform3D:quaternion")
+    _, target = column(chunks, RL.FRAME_TARGET, "Transform3D:quaternion")
+    cols = read_run(out)
+    world_target = np.column_stack([cols[f"target_{c}"] for c in ("qx", "qy", "qz", "qw")])
+    assert float(np.max(quat.angle_between(base_q, quat.identity()))) > 0.1  # the base turned
+    # the base frame (the simulator's base IMU) carries the target back to the record's world one
+    assert float(np.max(quat.angle_between(quat.multiply(base_q, target), world_target))) < 1e-3
+
+
+def test_live_logging_on_emulated_servos_has_their_temperature_and_status(tmp_path):
+    from test_dxl_backend import dxl_config, opened
+
+    from quatgimbal import trajectory as tr
+    from quatgimbal.control.loop import run
+    from quatgimbal.viz.geometry import geometry_for
+
+    cfg = dxl_config()
+    chain = Chain.from_config(cfg)
+    q1 = quat.from_euler("ZYX", [10.0, 5.0, 0.0], degrees=True)
+    rrd = tmp_path / "dxl.rrd"
+    rec, _ = RL.open_stream(file=rrd)
+    log = RL.RerunLog(rec, chain, geometry_for(cfg))  # the model of backend.twin_model
+    with opened(cfg) as (_, gimbal):
+        result = run(tr.Move(quat.identity(), q1, tr.min_jerk(0.2)), gimbal, chain, 50.0,
+                     observers=[log.observer_for(gimbal)], settle=0.1)
+    log.close()
+    rows, _, chunks = read_rrd(rrd)
+    series = {RL.joint_entity(j, s) for j in JOINTS for s in RL.JOINT_SERIES}
+    assert series | {f"{RL.MODEL}/{b}" for b in BODIES} <= set(rows)
+    assert RL.ROOT not in rows  # bare servos know no base attitude
+    assert {rows[path] for path in series} == {result.ticks}
+    _, temperature = column(chunks, RL.joint_entity("yaw", "temperature"), "Scalars:scalars")
+    assert np.all(np.isfinite(temperature)) and np.all((temperature > 0) & (temperature < 80))
+    _, statuses = column_text(chunks, RL.joint_entity("pitch", "status"))
+    assert set(statuses) == {"ok"}

@@ -21,8 +21,8 @@ during the approach from the present pose, as in ``run.csv``). Entity paths:
 - ``/orientation/error_deg``: the orientation error of ``run.csv`` (deg);
 - ``/mode``: what the loop is doing (text: "approach" before t = 0, then "track").
 
-Rows are sent in columns every ``flush_ticks`` ticks, so logging costs little per tick and a
-live viewer lags by at most that many ticks.
+Rows are sent in columns every ``flush_period`` s of gimbal time (0.2 s: 40 ticks at 200 Hz),
+so logging costs little per tick and a live viewer lags by at most that.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ JOINTS = "/joints"
 JOINT_SERIES = ("command", "measured", "error", "effort", "temperature", "status")
 ORIENTATION_ERROR = "/orientation/error_deg"
 MODE = "/mode"
-FLUSH_TICKS = 20
+FLUSH_PERIOD_S = 0.2  # s of gimbal time between sends: the live lag; Rerun costs ~0.2 ms a send
 AXIS_LENGTH = 0.08  # m: the drawn frames' axes
 QUAT_COLUMNS = ("qx", "qy", "qz", "qw")
 
@@ -99,14 +99,14 @@ class RerunLog:
     """
 
     def __init__(self, rec, chain, geometry=None, *, look_distance: float = 1.0,
-                 flush_ticks: int = FLUSH_TICKS):
+                 flush_period: float = FLUSH_PERIOD_S):
         self.rr = import_rerun()
         self.rec = rec
         self.chain = chain
         self.joints = tuple(chain.names)
         self.geometry = geometry
         self.look_distance = float(look_distance)
-        self.flush_ticks = int(flush_ticks)
+        self.flush_period = float(flush_period)
         self.ticks = 0
         self._rows: list[tuple] = []
         self._log_static()
@@ -133,7 +133,7 @@ class RerunLog:
                            tuple(state.status), None if target_q is None else np.array(target_q, float),
                            error_deg, mode, None if base_q is None else np.array(base_q, float)))
         self.ticks += 1
-        if len(self._rows) >= self.flush_ticks:
+        if t - self._rows[0][0] >= self.flush_period:
             self.flush()
 
     def flush(self) -> None:
