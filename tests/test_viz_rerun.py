@@ -206,3 +206,24 @@ def test_live_logging_on_emulated_servos_has_their_temperature_and_status(tmp_pa
     assert np.all(np.isfinite(temperature)) and np.all((temperature > 0) & (temperature < 80))
     _, statuses = column_text(chunks, RL.joint_entity("pitch", "status"))
     assert set(statuses) == {"ok"}
+
+
+def test_a_failed_live_stream_is_reported_and_never_stops_the_run():
+    import socket
+
+    from quatgimbal.gimbal import JointState
+
+    with socket.socket() as s:  # a port nothing listens on: the viewer is gone
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rec = rr.RecordingStream(RL.APPLICATION_ID)
+    rec.connect_grpc(f"rerun+http://127.0.0.1:{port}/proxy")
+    cfg = config.load(project_path("configs/sim-3axis.toml"))
+    log = RL.RerunLog(rec, Chain.from_config(cfg))
+    state = JointState(t=0.0, positions=np.zeros(3), velocities=np.zeros(3), effort=np.zeros(3),
+                       temperature=np.zeros(3), status=("ok",) * 3)
+    for i in range(100):
+        log.tick(i * 0.01, state, np.zeros(3))
+    log.close()  # no exception
+    assert log.ticks == 100
+    assert log.failure is not None and str(port) in log.failure

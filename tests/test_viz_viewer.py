@@ -60,3 +60,21 @@ def test_draw_frame_refuses_a_full_scene():
     gm = load_model(config.load(project_path("configs/sim-3axis.toml")))
     with pytest.raises(ValueError, match="holds 2 geoms"):
         draw_frame(mujoco.MjvScene(gm.model, maxgeom=2), np.zeros(3), np.eye(3))
+
+
+def test_a_viewer_run_is_paced_to_real_time(tmp_path, capsys):
+    from quatgimbal.viz.viewer import has_display
+
+    if not has_display():
+        pytest.skip("no display here (DISPLAY / WAYLAND_DISPLAY unset): MuJoCo's viewer cannot open")
+    out = tmp_path / "run"
+    code = main(SHORT_MOVE + ["--out", str(out), "--viewer"])
+    captured = capsys.readouterr()
+    if code == 2 and "cannot open the MuJoCo viewer" in captured.err:
+        pytest.skip(f"a display is set but the viewer cannot open on it: {captured.err.strip()}")
+    assert code == 0, captured.err
+    from quatgimbal.control.record import read_summary
+
+    summary = read_summary(out)
+    # paced: never faster than the gimbal's clock (a slow machine only makes it slower)
+    assert summary["wall_time_s"] >= summary["ticks"] / 100.0 * 0.9

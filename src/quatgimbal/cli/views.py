@@ -11,6 +11,7 @@ the run ends and ``views.report()`` after its summary.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -69,7 +70,7 @@ class RunViews:
         self.file = Path(args.rerun) if getattr(args, "rerun", None) else None
         self.serve = bool(getattr(args, "rerun_serve", False))
         self.log = None
-        self.ticks = None  # set when the stream is closed
+        self.ticks = self.failure = None  # set when the stream is closed
         if not wants_rerun(args):
             return
         from ..viz.geometry import geometry_for
@@ -114,7 +115,11 @@ class RunViews:
     def report(self) -> None:
         """After the summary: where the recording went; with ``--rerun-serve``, keep serving
         the finished run to late viewers until Ctrl-C (the gimbal is closed by then)."""
-        if self.file is not None and self.ticks is not None:
+        if self.failure is not None:
+            print(f"quatgimbal: warning: rerun: the stream failed ({self.failure}); the run and its record "
+                  f"are complete: `quatgimbal plot RUN_DIR --rerun FILE.rrd` writes the recording from it",
+                  file=sys.stderr)
+        elif self.file is not None and self.ticks is not None:
             print(f"  rerun: {self.file} ({self.ticks} ticks; open it with `rerun {self.file}`)")
         if self.log is None:
             return
@@ -130,4 +135,4 @@ class RunViews:
     def _close(self) -> None:
         log, self.log = self.log, None
         log.close()
-        self.ticks = log.ticks
+        self.ticks, self.failure = log.ticks, log.failure

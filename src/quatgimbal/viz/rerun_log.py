@@ -28,6 +28,8 @@ so logging costs little per tick and a live viewer lags by at most that.
 from __future__ import annotations
 
 import math
+import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -81,10 +83,20 @@ def open_stream(*, file: str | Path | None = None, spawn: bool = False, serve: b
         Path(file).parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(file))
     elif spawn:
-        rec.spawn()
+        rr.spawn(executable_path=_viewer_executable(), recording=rec)
     else:
         uri = rec.serve_grpc()
     return rec, uri
+
+
+def _viewer_executable() -> str:
+    """The ``rerun`` viewer rerun-sdk installed: on PATH, or beside this Python (a venv's
+    bin/, which need not be on PATH)."""
+    found = shutil.which("rerun") or shutil.which("rerun", path=str(Path(sys.executable).parent))
+    if found is None:
+        raise MissingDependency("--rerun-spawn: the `rerun` viewer is not on PATH nor beside this Python; "
+                                "reinstall rerun-sdk (pip install 'quatgimbal[viz]') or write a file with --rerun")
+    return found
 
 
 class RerunLog:
@@ -108,6 +120,7 @@ class RerunLog:
         self.look_distance = float(look_distance)
         self.flush_period = float(flush_period)
         self.ticks = 0
+        self.failure: str | None = None  # why the stream stopped taking data, if it did
         self._rows: list[tuple] = []
         self._log_static()
 
@@ -133,14 +146,23 @@ class RerunLog:
                            tuple(state.status), None if target_q is None else np.array(target_q, float),
                            error_deg, mode, None if base_q is None else np.array(base_q, float)))
         self.ticks += 1
-        if t - self._rows[0][0] >= self.flush_period:
+        if self.failure is not None:
+            self._rows.clear()
+        elif t - self._rows[0][0] >= self.flush_period:
             self.flush()
 
     def flush(self) -> None:
-        """Send the buffered ticks."""
+        """Send the buffered ticks. A stream that fails (a live viewer gone) is recorded in
+        ``failure`` and logging stops, but the run goes on: watching never stops a gimbal."""
         if not self._rows:
             return
         rows, self._rows = self._rows, []
+        try:
+            self._send_rows(rows)
+        except RuntimeError as exc:  # rerun's sinks report a severed stream so
+            self.failure = str(exc)
+
+    def _send_rows(self, rows) -> None:
         t = np.array([r[0] for r in rows])
         meas = np.array([r[1] for r in rows])
         cmd = np.array([r[2] for r in rows])
@@ -158,10 +180,14 @@ class RerunLog:
             self.log_targets(t, np.array([r[6] for r in rows]), errors)
 
     def close(self) -> None:
-        """Send what is buffered and finish the stream (a file gets its footer)."""
+        """Send what is buffered and finish the stream (a file gets its footer); a failure
+        is left in ``failure``."""
         self.flush()
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            self.rec.flush()
+            self.rec.disconnect()
+        except RuntimeError as exc:
+            self.failure = self.failure or str(exc)
 
     # ----------------------------------------------------------------- from a record
     def log_record(self, columns: dict) -> int:

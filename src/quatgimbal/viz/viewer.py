@@ -4,7 +4,8 @@ The viewer itself is the simulator's (``SimGimbal(cfg, viewer=True, realtime=Tru
 ``mujoco.viewer.launch_passive`` and ``sync()`` about 60 times a second while the run is
 paced to the wall clock). :class:`TargetFrameDrawer` is a control-loop observer that draws
 the commanded camera frame (x red, y green, z blue arrows at the payload) into the viewer's
-user scene, and stops the run when the window is closed.
+user scene, points the viewer's camera at the gimbal, and stops the run when the window
+is closed.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ from .. import quaternion as quat
 from ..errors import BackendError
 
 AXIS_COLORS = ((0.9, 0.1, 0.1, 1.0), (0.1, 0.8, 0.1, 1.0), (0.1, 0.3, 0.95, 1.0))
-ARROW_LENGTH = 0.09  # m
-ARROW_WIDTH = 0.004  # m
+ARROW_LENGTH = 0.15  # m: well out of the camera body
+ARROW_WIDTH = 0.006  # m
+CAMERA_VIEW = (0.6, 150.0, -20.0)  # the viewer's camera: distance (m), azimuth, elevation (deg)
 
 
 def has_display() -> bool:
@@ -70,6 +72,9 @@ class TargetFrameDrawer:
         self._data = gimbal.data
         self._base = gimbal.gimbal_model.base_body
         self._payload = gimbal.gimbal_model.payload_body
+        with viewer.lock():  # look at the gimbal, not at the middle of the scene
+            viewer.cam.lookat[:] = self._data.xpos[self._payload]
+            viewer.cam.distance, viewer.cam.azimuth, viewer.cam.elevation = CAMERA_VIEW
 
     def __call__(self, t, state, cmd) -> None:
         if not self.viewer.is_running():
