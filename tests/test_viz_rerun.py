@@ -227,3 +227,47 @@ def test_a_failed_live_stream_is_reported_and_never_stops_the_run():
     log.close()  # no exception
     assert log.ticks == 100
     assert log.failure is not None and str(port) in log.failure
+
+
+@pytest.mark.parametrize("kind, size, component", [
+    ("box", [0.01, 0.02, 0.03], "Boxes3D:half_sizes"),
+    ("cylinder", [0.01, 0.02, 0.0], "Cylinders3D:lengths"),
+    ("capsule", [0.01, 0.02, 0.0], "Capsules3D:lengths"),
+    ("sphere", [0.01, 0.0, 0.0], "Ellipsoids3D:half_sizes"),
+    ("ellipsoid", [0.01, 0.02, 0.03], "Ellipsoids3D:half_sizes"),
+    ("mesh", [0.0, 0.0, 0.0], "Mesh3D:vertex_positions"),
+])
+def test_every_geom_kind_is_drawn(kind, size, component, tmp_path):
+    from quatgimbal.viz.geometry import GeomShape
+
+    tetra = np.array([[0, 0, 0], [0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02]], float)
+    geom = GeomShape(body="payload", name=f"a_{kind}", kind=kind, size=np.array(size), pos=np.zeros(3),
+                     quat=quat.identity(), rgba=np.array([0.2, 0.4, 0.6, 1.0]),
+                     vertices=tetra if kind == "mesh" else None,
+                     faces=np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]], np.uint32) if kind == "mesh" else None)
+    rrd = tmp_path / f"{kind}.rrd"
+    rec, _ = RL.open_stream(file=rrd)
+    rec.log(f"{RL.MODEL}/payload/{geom.name}", RL._shape(rr, geom), static=True)
+    rec.disconnect()
+    schema = RrdReader(rrd).store().schema()
+    assert schema.column_for(f"{RL.MODEL}/payload/{geom.name}", component) is not None
+
+
+def test_targets_passed_live_are_logged_once(tmp_path):
+    from quatgimbal.gimbal import JointState
+
+    cfg = config.load(project_path("configs/sim-3axis.toml"))
+    chain = Chain.from_config(cfg)
+    rrd = tmp_path / "live.rrd"
+    rec, _ = RL.open_stream(file=rrd)
+    log = RL.RerunLog(rec, chain)
+    for i in range(30):
+        angles = np.array([0.01 * i, 0.0, 0.0])
+        state = JointState(t=0.01 * i, positions=angles, velocities=np.zeros(3), effort=np.zeros(3),
+                           temperature=np.full(3, np.nan), status=("ok",) * 3)
+        log.tick(0.01 * i, state, angles, target_q=chain.forward(angles), error_deg=0.0, mode="track")
+    log.close()
+    assert log.targets_live and log.failure is None
+    rows, _, _ = read_rrd(rrd)
+    assert rows[RL.FRAME_TARGET] == rows[RL.ORIENTATION_ERROR] == rows[RL.LOOK_AT] == 30
+    assert RL.ROOT not in rows and not any(p.startswith(RL.MODEL) for p in rows)  # no geometry, no base

@@ -104,7 +104,7 @@ class RunViews:
         run_csv = Path(folder) / "run.csv" if folder is not None else None
         try:
             self.log.flush()
-            if run_csv is not None and run_csv.is_file():
+            if run_csv is not None and run_csv.is_file() and not self.log.targets_live:
                 from .plot import read_run
 
                 self.log.log_record_targets(read_run(folder))

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +122,8 @@ class RerunLog:
         self.flush_period = float(flush_period)
         self.ticks = 0
         self.failure: str | None = None  # why the stream stopped taking data, if it did
-        self._rows: list[tuple] = []
+        self.targets_live = False  # the loop passed its targets to tick()
+        self._rows: list[_Tick] = []
         self._log_static()
 
     # ----------------------------------------------------------------- live
@@ -141,14 +143,16 @@ class RerunLog:
         """Buffer one tick: ``state`` a JointState, ``cmd`` the commanded angles (rad);
         optionally the target (x, y, z, w, base frame), orientation error (deg), mode and
         the base's orientation in the world (x, y, z, w)."""
-        self._rows.append((float(t), np.array(state.positions, float), np.array(cmd, float),
-                           np.array(state.effort, float), np.array(state.temperature, float),
-                           tuple(state.status), None if target_q is None else np.array(target_q, float),
-                           error_deg, mode, None if base_q is None else np.array(base_q, float)))
+        self._rows.append(_Tick(t=float(t), meas=np.array(state.positions, float), cmd=np.array(cmd, float),
+                                effort=np.array(state.effort, float),
+                                temperature=np.array(state.temperature, float), status=tuple(state.status),
+                                target_q=None if target_q is None else np.array(target_q, float),
+                                error_deg=math.nan if error_deg is None else float(error_deg),
+                                mode=mode or _phase(t), base_q=None if base_q is None else np.array(base_q, float)))
         self.ticks += 1
         if self.failure is not None:
             self._rows.clear()
-        elif t - self._rows[0][0] >= self.flush_period:
+        elif t - self._rows[0].t >= self.flush_period:
             self.flush()
 
     def flush(self) -> None:
@@ -162,22 +166,22 @@ class RerunLog:
         except RuntimeError as exc:  # rerun's sinks report a severed stream so
             self.failure = str(exc)
 
-    def _send_rows(self, rows) -> None:
-        t = np.array([r[0] for r in rows])
-        meas = np.array([r[1] for r in rows])
-        cmd = np.array([r[2] for r in rows])
+    def _send_rows(self, rows: list[_Tick]) -> None:
+        t = np.array([r.t for r in rows])
+        meas = np.array([r.meas for r in rows])
         times = self._times(t)
-        self._send_joints(times, cmd, meas)
-        self._send_scalars(times, "effort", np.array([r[3] for r in rows]))
-        self._send_scalars(times, "temperature", np.array([r[4] for r in rows]))
-        self._send_status(times, [r[5] for r in rows])
+        self._send_joints(times, np.array([r.cmd for r in rows]), meas)
+        self._send_scalars(times, "effort", np.array([r.effort for r in rows]))
+        self._send_scalars(times, "temperature", np.array([r.temperature for r in rows]))
+        self._send_status(times, [r.status for r in rows])
         self._send_pose(times, meas)
-        self._send_text(times, MODE, [r[8] if r[8] is not None else _phase(r[0]) for r in rows])
-        if all(r[9] is not None for r in rows):
-            self.rec.send_columns(ROOT, times, self.rr.Transform3D.columns(quaternion=np.array([r[9] for r in rows])))
-        if all(r[6] is not None for r in rows):
-            errors = np.array([math.nan if r[7] is None else r[7] for r in rows])
-            self.log_targets(t, np.array([r[6] for r in rows]), errors)
+        self._send_text(times, MODE, [r.mode for r in rows])
+        if all(r.base_q is not None for r in rows):
+            base_q = np.array([r.base_q for r in rows])
+            self.rec.send_columns(ROOT, times, self.rr.Transform3D.columns(quaternion=base_q))
+        if all(r.target_q is not None for r in rows):
+            self.targets_live = True
+            self.log_targets(t, np.array([r.target_q for r in rows]), np.array([r.error_deg for r in rows]))
 
     def close(self) -> None:
         """Send what is buffered and finish the stream (a file gets its footer); a failure
@@ -285,6 +289,22 @@ class RerunLog:
                 path = f"{MODEL}/{geom.body}/{geom.name}"
                 rec.log(path, rr.Transform3D(translation=geom.pos, quaternion=geom.quat), static=True)
                 rec.log(path, _shape(rr, geom), static=True)
+
+
+@dataclass
+class _Tick:
+    """One buffered tick (see :meth:`RerunLog.tick`)."""
+
+    t: float
+    meas: np.ndarray
+    cmd: np.ndarray
+    effort: np.ndarray
+    temperature: np.ndarray
+    status: tuple[str, ...]
+    target_q: np.ndarray | None
+    error_deg: float
+    mode: str
+    base_q: np.ndarray | None
 
 
 def _phase(t: float) -> str:
