@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LogFormatError, MissingDependency
+from ..errors import BackendError, LogFormatError, MissingDependency
 from ..control.record import QUAT
 from .paths import project_path
 
@@ -92,9 +92,12 @@ def rerun_from_record(folder: Path, rrd: Path, config_path: str | None = None) -
     rec, _ = open_stream(file=rrd, name=f"record {Path(folder).name}")
     log = RerunLog(rec, chain, geometry_for(cfg))
     try:
-        return log.log_record(columns)
+        rows = log.log_record(columns)
     finally:
         log.close()
+    if log.failure is not None:
+        raise BackendError(f"{rrd}: writing the Rerun recording failed: {log.failure}")
+    return rows
 
 
 def _recorded_config(folder: Path) -> str:
