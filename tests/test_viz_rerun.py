@@ -271,3 +271,11 @@ def test_targets_passed_live_are_logged_once(tmp_path):
     rows, _, _ = read_rrd(rrd)
     assert rows[RL.FRAME_TARGET] == rows[RL.ORIENTATION_ERROR] == rows[RL.LOOK_AT] == 30
     assert RL.ROOT not in rows and not any(p.startswith(RL.MODEL) for p in rows)  # no geometry, no base
+
+
+def test_a_recording_opens_with_its_layout(tmp_path):
+    rrd = tmp_path / "layout.rrd"
+    rec, _ = RL.open_stream(file=rrd)
+    RL.RerunLog(rec, Chain.from_config(config.load(project_path("configs/sim-3axis.toml")))).close()
+    reader = RrdReader(rrd)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1

@@ -52,6 +52,7 @@ ORIENTATION_ERROR = "/orientation/error_deg"
 MODE = "/mode"
 FLUSH_PERIOD_S = 0.2  # s of gimbal time between sends: the live lag; Rerun costs ~0.2 ms a send
 AXIS_LENGTH = 0.08  # m: the drawn frames' axes
+EYE_POSITION = (0.45, -0.35, 0.25)  # m, base frame: where the 3D view looks at the gimbal from
 QUAT_COLUMNS = ("qx", "qy", "qz", "qw")
 
 
@@ -276,6 +277,7 @@ class RerunLog:
     # ----------------------------------------------------------------- static
     def _log_static(self) -> None:
         rr, rec = self.rr, self.rec
+        rec.send_blueprint(layout(rr, self.joints))
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for path in (FRAME_BASE, FRAME_TARGET, FRAME_MEASURED):
             rec.log(path, rr.TransformAxes3D(AXIS_LENGTH), static=True)
@@ -289,6 +291,28 @@ class RerunLog:
                 path = f"{MODEL}/{geom.body}/{geom.name}"
                 rec.log(path, rr.Transform3D(translation=geom.pos, quaternion=geom.quat), static=True)
                 rec.log(path, _shape(rr, geom), static=True)
+
+
+def layout(rr, joints) -> object:
+    """The viewer layout a recording opens with: the 3D gimbal on the left; joint angles,
+    errors, effort / temperature and the mode / status log on the right."""
+    bp = rr.blueprint
+
+    def series(*names: str) -> list[str]:
+        return [joint_entity(j, n) for j in joints for n in names]
+
+    return bp.Blueprint(bp.Horizontal(
+        bp.Spatial3DView(origin="/", contents=[f"{ROOT}/**"], name="gimbal",
+                         eye_controls=bp.archetypes.EyeControls3D(position=EYE_POSITION, look_target=[0.0, 0.0, 0.05],
+                                                                  eye_up=[0.0, 0.0, 1.0])),
+        bp.Vertical(
+            bp.TimeSeriesView(origin="/", contents=series("command", "measured"), name="joint angles (deg)"),
+            bp.TimeSeriesView(origin="/", contents=series("error") + [ORIENTATION_ERROR], name="errors (deg)"),
+            bp.Tabs(bp.TimeSeriesView(origin="/", contents=series("effort"), name="effort"),
+                    bp.TimeSeriesView(origin="/", contents=series("temperature"), name="temperature (°C)")),
+            bp.TextLogView(origin="/", contents=[MODE] + series("status"), name="mode and status"),
+        ),
+        column_shares=[3, 2]), collapse_panels=False)
 
 
 @dataclass
