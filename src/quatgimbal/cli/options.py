@@ -13,12 +13,16 @@ def add_config(p, default=DEFAULT_CONFIG) -> None:
 
 
 def add_run_options(p, command: str, out_default: str | None = None) -> None:
-    """The options of every command that runs the gimbal: config, record folder, rate, port."""
+    """The options of every command that runs the gimbal: config, record folder, rate, port,
+    and the ways to watch the run (``--rerun``, ``--rerun-spawn``, ``--rerun-serve``, ``--viewer``)."""
+    from .views import add_view_options
+
     add_config(p)
     add_out(p, command, out_default)
     p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
     p.add_argument("--port", help="serial port, overriding the config's (Dynamixel configs)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    add_view_options(p)
 
 
 def add_out(p, command: str, out_default: str | None = None) -> None:
