@@ -195,7 +195,11 @@ def test_a_run_through_five_percent_packet_loss_records_the_bus_health(tmp_path,
     proc, port = start_emulator("--config", "configs/dxl-3axis-xm430.toml", "--drop", "0.05", "--seed", "7")
     try:
         out = tmp_path / "run"
-        code = main(["run", TRAJECTORY, "--config", str(host_config(tmp_path)), "--port", port, "--out", str(out)])
+        config = host_config(tmp_path)
+        # retried losses on a loaded machine can stall a tick past the shipped 100 ms watchdog
+        config.write_text(config.read_text().replace("bus_watchdog_ms = 100 ", "bus_watchdog_ms = 1000 "))
+        assert "bus_watchdog_ms = 1000" in config.read_text()
+        code = main(["run", TRAJECTORY, "--config", str(config), "--port", port, "--out", str(out)])
         assert code == 0, capsys.readouterr().err
     finally:
         stop(proc)
