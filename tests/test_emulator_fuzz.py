@@ -81,8 +81,14 @@ def test_bus_survives_thousands_of_random_chunks(seed):
         chunk = random_chunk(rng)
         t = clock.advance(rng.choice([0.0, 0.0005, 0.002, 0.02]))
         baud = rng.choice([s.baud for s in servos] + [57600])
-        for _, replies in bus.feed(chunk, baud, now=t, wall_time=t):
+        collisions = bus.stats["collisions"]
+        results = bus.feed(chunk, baud, now=t, wall_time=t)
+        # a random write may give both servos one ID: their answers then collide (garbled on purpose)
+        garbled = bus.stats["collisions"] - collisions
+        for _, replies in results:
             for reply in replies:
+                if garbled and reply.servo_id in (s.id for s in servos):
+                    continue
                 assert_valid_reply(reply.data)
                 replies_seen += 1
     assert replies_seen > 100  # the stream really exercised the dispatcher

@@ -17,6 +17,8 @@ and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -128,8 +130,17 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class CalibrationInfo:
+    """The calibration file applied over a config's zero offsets and directions."""
+
+    path: Path
+    date: str
+
+
+@dataclass(frozen=True)
 class GimbalConfig:
-    """A whole gimbal: name, joints (outer to inner), payload, backend, safety."""
+    """A whole gimbal: name, joints (outer to inner), payload, backend, safety, and the
+    calibration file applied to it (None if there is none)."""
 
     path: Path
     name: str
@@ -139,6 +150,7 @@ class GimbalConfig:
     backend: BackendConfig
     safety: SafetyConfig
     source: dict = field(repr=False, compare=False, default_factory=dict)
+    calibration: CalibrationInfo | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -164,9 +176,60 @@ def read_toml(path: Path, missing_hint: str) -> dict:
 
 
 def load(path) -> GimbalConfig:
-    """Load and check a gimbal config file; units converted to radians and seconds."""
+    """Load and check a gimbal config file; units converted to radians and seconds.
+
+    A calibration file next to it (:func:`calibration_path`, written by ``quatgimbal
+    calibrate``) replaces the joints' ``zero_offset_ticks`` and ``direction``.
+    """
     path = Path(path)
-    return parse(read_toml(path, "no such config file (the shipped ones are in configs/)"), path)
+    cfg = parse(read_toml(path, "no such config file (the shipped ones are in configs/)"), path)
+    calibration = calibration_path(path)
+    if calibration.is_file():
+        cfg = apply_calibration(cfg, calibration)
+    return cfg
+
+
+def calibration_path(config_path) -> Path:
+    """Where the calibration of the config at ``config_path`` lives: ``NAME.calibration.toml``
+    next to ``NAME.toml``."""
+    config_path = Path(config_path)
+    return config_path.with_name(f"{config_path.stem}.calibration.toml")
+
+
+def apply_calibration(cfg: GimbalConfig, path: Path) -> GimbalConfig:
+    """``cfg`` with the zero offsets and directions of the calibration file ``path``.
+
+    Every joint must be in the file, with the servo ID and model the config gives it (a
+    calibration of other servos is refused: recalibrate or delete the file).
+    """
+    data = read_toml(path, "no such calibration file")
+    top = Table(path, "", data)
+    date = top.get("calibrated", datetime.datetime)
+    top.get("config", str, "")
+    table = top.table("joints")
+    joints = []
+    for index, joint in enumerate(cfg.joints):
+        entry = table.table(joint.name, required=False)
+        if entry is None:
+            table.fail(f"joint {joint.name!r} of {cfg.path.name} is missing: run `quatgimbal calibrate` again")
+        for key, expected in (("servo_id", joint.servo.id), ("model", joint.servo.model)):
+            found = entry.get(key, type(expected))
+            if found != expected:
+                entry.fail(f"{found!r}, but {cfg.path.name} gives joints[{index}] ({joint.name}) {expected!r}: "
+                           f"this calibration is of other servos; run `quatgimbal calibrate` again or delete "
+                           f"{path.name}", key)
+        entry.get("firmware", int, 0)
+        entry.get("model_information", int, 0)
+        servo = dataclasses.replace(
+            joint.servo,
+            zero_offset_ticks=entry.get("zero_offset_ticks", int, check=in_range(0, TICKS_PER_TURN - 1)),
+            direction=entry.get("direction", int, check=one_of(1, -1)))
+        entry.finish()
+        joints.append(dataclasses.replace(joint, servo=servo))
+    table.finish()
+    top.finish()
+    stamp = date.strftime("%Y-%m-%dT%H:%M:%SZ") if date.tzinfo else date.isoformat()
+    return dataclasses.replace(cfg, joints=tuple(joints), calibration=CalibrationInfo(path, stamp))
 
 
 def parse(data: dict, path: Path) -> GimbalConfig:

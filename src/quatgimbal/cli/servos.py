@@ -53,7 +53,8 @@ def emulate(args):
         ids = [int(x) for x in args.ids.split(",") if x.strip()]
     except ValueError:
         raise ConfigError(f"--ids: expected comma-separated servo IDs such as 1,2,3, got {args.ids!r}") from None
-    run_emulator(ids, args.model, baud=args.baud or 57600, **common)
+    run_emulator(ids, args.model, baud=args.baud or 57600, connect="one_at_a_time" if args.one_at_a_time else "all",
+                 **common)
     return 0
 
 
@@ -61,7 +62,8 @@ def register(sub) -> None:
     """Add ``emulate``, ``scan`` and ``reboot`` to the subcommands ``sub``."""
     p = sub.add_parser("emulate", help="emulate Dynamixel servos on a pseudo-terminal")
     p.add_argument("--config", help="emulate this gimbal's servos (a digital twin of the MuJoCo gimbal)")
-    p.add_argument("--ids", help="comma-separated IDs of free servos (without --config), e.g. 1,2")
+    p.add_argument("--ids", help="comma-separated IDs of free servos (without --config), e.g. 1,2; a repeated ID "
+                                 "is several servos sharing it (1,1,1: three factory-new servos)")
     p.add_argument("--model", default="XM430-W350", help="servo model for --ids (default XM430-W350)")
     p.add_argument("--baud", type=int, help="bus baud rate (default: the config's, or 57600 for free servos)")
     p.add_argument("--link", help="also make a stable symlink to the pseudo-terminal at this path")
@@ -76,6 +78,9 @@ def register(sub) -> None:
                         "voltage, electrical_shock, encoder)")
     p.add_argument("--close-after", type=float, help="close the port after this many seconds")
     p.add_argument("--seed", type=int, default=0, help="random seed for the fault injection")
+    p.add_argument("--one-at-a-time", action="store_true",
+                   help="plug in only the first servo; the next one when the host looks for servos after the last "
+                        "got a new ID or baud (what a user does during `quatgimbal setup`)")
     p.set_defaults(func=emulate)
 
     p = sub.add_parser("scan", help="list the Dynamixel servos on a port")

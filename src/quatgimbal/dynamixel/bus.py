@@ -414,6 +414,32 @@ class Bus:
         """Send Reboot (0x08) and wait for its status (the only way to clear Hardware Error Status)."""
         self._transact(servo_id, self._instruction(servo_id, self._sdk.INST_REBOOT), "a reboot", 11)
 
+    def factory_reset(self, servo_id: int, option: int) -> None:
+        """Send Factory Reset (0x06) with ``option`` (0xFF all, 0x01 all but ID, 0x02 all but ID
+        and baud) and wait for its status; the servo then restarts."""
+        self._transact(servo_id, self._instruction(servo_id, self._sdk.INST_FACTORY_RESET, [option]),
+                       f"a factory reset (option 0x{option:02X})", 11)
+
+    def exchange_raw(self, servo_id: int, instruction: int, params=(), reply_bytes: int = 14) -> bytes:
+        """Send one instruction and return every byte that arrives until the SDK's packet
+        timeout for ``reply_bytes`` (no parsing, no retry): for telling one answer from two
+        servos answering at once (see ``bringup.count_answers``)."""
+        port, ph = self._begin()
+        result = self._call(ph.txPacket, port, self._instruction(servo_id, instruction, list(params)))
+        if result != self._sdk.COMM_SUCCESS:
+            port.is_using = False
+            raise BackendError(f"{self.port_name}: could not send an instruction to ID {servo_id}: "
+                               f"{ph.getTxRxResult(result)}")
+        port.setPacketTimeout(reply_bytes)
+        data = bytearray()
+        while True:
+            chunk = self._call(port.readPort, 4096)
+            data += chunk
+            if not chunk and port.isPacketTimeout():
+                break
+        port.is_using = False
+        return bytes(data)
+
     def block_read(self, ids: list[int], address: int, size: int, fast: bool) -> dict[int, Reply]:
         """One Sync Read (or Fast Sync Read) of the same block from every servo in ``ids``.
 
@@ -550,7 +576,7 @@ class _Sdk:
         self.PacketHandler = dynamixel_sdk.PacketHandler
         self.serial_exception = serial.SerialException
         for name in ("COMM_SUCCESS", "COMM_RX_TIMEOUT", "COMM_RX_CORRUPT", "BROADCAST_ID", "INST_PING",
-                     "INST_READ", "INST_WRITE", "INST_REBOOT"):
+                     "INST_READ", "INST_WRITE", "INST_REBOOT", "INST_FACTORY_RESET"):
             setattr(self, name, getattr(robotis_def, name))
 
 

@@ -35,6 +35,7 @@ READ_WRITE = "RW"
 #: whole tables below. Where items are read or written as a block, the first item's
 #: address names the block (the comment says what follows).
 MODEL_NUMBER = 0
+MODEL_INFORMATION = 2  # 4 bytes: the servo's serial data where the firmware fills it
 FIRMWARE_VERSION = 6
 ID = 7
 BAUD_RATE = 8
@@ -55,6 +56,7 @@ GOAL_POSITION = 116
 PRESENT_CURRENT = 126  # Present Load on the XL430
 PRESENT_VELOCITY = 128
 PRESENT_POSITION = 132
+PRESENT_INPUT_VOLTAGE = 144  # 0.1 V
 PRESENT_TEMPERATURE = 146
 
 #: Model numbers of common Protocol 2.0 servos (e-manual control tables), for messages and

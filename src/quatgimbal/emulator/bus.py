@@ -24,6 +24,7 @@ from ..dynamixel.protocol import (
     build_fast_status,
     build_status,
 )
+from .collision import collide
 from .servo import EmulatedServo
 
 __all__ = ["EmulatedBus", "ManualClock", "Reply"]
@@ -68,7 +69,7 @@ class EmulatedBus:
         self.crc_error_reply = crc_error_reply
         self.silenced: set[int] = set()
         self.parser = PacketParser()
-        self.stats = {"packets": 0, "crc_errors": 0, "ignored_baud": 0, "replies": 0}
+        self.stats = {"packets": 0, "crc_errors": 0, "ignored_baud": 0, "replies": 0, "collisions": 0}
 
     # -- public -------------------------------------------------------------------------
     def servo(self, servo_id: int) -> EmulatedServo:
@@ -94,7 +95,7 @@ class EmulatedBus:
 
     def handle(self, packet: InstructionPacket | CorruptPacket, baud: int, now: float) -> list[Reply]:
         """Execute one packet at emulator time ``now`` on the servos that hear ``baud``."""
-        hearing = [s for s in self.servos if s.id not in self.silenced and not s.booting(now)]
+        hearing = [s for s in self.servos if s.connected and s.id not in self.silenced and not s.booting(now)]
         deaf_to_baud = [s for s in hearing if s.baud != baud]
         if deaf_to_baud:
             self.stats["ignored_baud"] += 1
@@ -113,9 +114,26 @@ class EmulatedBus:
             targets = [s for s in listening if packet.packet_id in (s.id, s.secondary_id)]
         for servo in targets:
             servo.note_instruction(now)
-        replies = self._dispatch(packet, targets, now)
+        replies = self._collide_same_ids(self._dispatch(packet, targets, now))
         self.stats["replies"] += len(replies)
         return replies
+
+    def _collide_same_ids(self, replies: list[Reply]) -> list[Reply]:
+        """Servos sharing an ID answer at the same moment: one garbled transmission (see
+        :mod:`.collision`) instead of two clean status packets."""
+        groups: dict[int, list[Reply]] = {}
+        for reply in replies:
+            groups.setdefault(reply.servo_id, []).append(reply)
+        if all(len(group) == 1 for group in groups.values()):
+            return replies
+        merged = []
+        for servo_id, group in groups.items():
+            if len(group) > 1:
+                self.stats["collisions"] += 1
+                merged.append(Reply(collide([r.data for r in group]), group[0].return_delay_s, servo_id))
+            else:
+                merged.append(group[0])
+        return merged
 
     # -- dispatch -----------------------------------------------------------------------
     def _dispatch(self, packet: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:

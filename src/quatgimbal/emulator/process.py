@@ -31,6 +31,9 @@ _CHILD_CODE = ("import sys; from multiprocessing.connection import Connection; "
 def _child_main(conn: Connection) -> None:
     ids, model, options = conn.recv()
     try:
+        twin_config = options.pop("twin_config", None)
+        if twin_config is not None:
+            ids, model, options = _twin_options(twin_config, options)
         emulator = Emulator(ids, model, spin_s=0.0, **options).start()
     except Exception as exc:  # reported to the parent, which raises it
         conn.send(("error", exc))
@@ -54,6 +57,16 @@ def _child_main(conn: Connection) -> None:
             conn.send(("ok", None))
         except (BrokenPipeError, OSError):
             pass
+
+
+def _twin_options(config_path: str, options: dict) -> tuple:
+    """(ids, model, options) of the MuJoCo twin of the Dynamixel config at ``config_path``."""
+    from .. import config
+    from .twin import twin_emulator_options
+
+    cfg = config.load(config_path)
+    ids, model, twin = twin_emulator_options(cfg)
+    return ids, model, {"baud": cfg.backend.baud, **options, **twin}
 
 
 class EmulatorProcess:
@@ -94,6 +107,13 @@ class EmulatorProcess:
             raise payload
         return payload
 
+    @classmethod
+    def twin(cls, config_path, **options: Any) -> EmulatorProcess:
+        """The digital twin of a Dynamixel config (as ``quatgimbal emulate --config``): one servo
+        per joint, the MuJoCo gimbal as their shafts, mounted with that config's zero offsets and
+        directions, at its baud."""
+        return cls((), "", twin_config=os.fspath(config_path), **options)
+
     # -- the Emulator API, forwarded ----------------------------------------------------------
     def read_value(self, servo_id: int, name: str) -> int:
         return self._call("read_value", servo_id, name)
@@ -128,6 +148,21 @@ class EmulatorProcess:
 
     def set_bus_baud(self, baud: int | None) -> None:
         self._call("set_bus_baud", baud)
+
+    def servo_table(self) -> list[dict]:
+        return self._call("servo_table")
+
+    def connect(self, index: int) -> None:
+        self._call("connect", index)
+
+    def disconnect(self, index: int) -> None:
+        self._call("disconnect", index)
+
+    def turn_by_hand(self, servo_id: int, ticks: float) -> None:
+        self._call("turn_by_hand", servo_id, ticks)
+
+    def set_input_voltage(self, servo_id: int, volts: float) -> None:
+        self._call("set_input_voltage", servo_id, volts)
 
     # -- lifetime --------------------------------------------------------------------------
     def start(self) -> EmulatorProcess:

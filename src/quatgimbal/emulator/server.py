@@ -27,7 +27,7 @@ import tty
 from collections.abc import Callable, Iterable, Sequence
 
 from ..dynamixel.control_table import ModelSpec, model_spec
-from ..dynamixel.protocol import transfer_time_s
+from ..dynamixel.protocol import BROADCAST_ID, Instruction, InstructionPacket, transfer_time_s
 from ..errors import BackendError, ConfigError
 from .bus import EmulatedBus, ManualClock, Reply  # noqa: F401 (re-exported)
 from .faults import FaultOptions, hardware_error_bits, parse_fault_spec  # noqa: F401 (re-exported)
@@ -69,14 +69,17 @@ class Emulator:
                  faults: FaultOptions | None = None, crc_error_reply: bool = True,
                  firmware_version: int | None = None, model_number: int | None = None,
                  initial_position_ticks: float = 2048.0, plant_lag_s: float | None = None,
-                 boot_time_s: float = 0.0, spin_s: float = 0.05):
+                 boot_time_s: float = 0.0, spin_s: float = 0.05, connect: str = "all"):
+        if connect not in ("all", "one_at_a_time"):
+            raise ConfigError(f"emulator connect = {connect!r}: use \"all\" or \"one_at_a_time\"")
         self.clock = clock
         now = clock()
         if servos is None:
             spec = model_spec(model)
             ids = list(ids)
-            if len(set(ids)) != len(ids) or not ids:
-                raise ConfigError(f"emulator IDs {ids}: give one or more distinct IDs (0..252)")
+            if not ids:
+                raise ConfigError("emulator IDs: give one or more IDs (0..252; a repeated ID is several servos "
+                                  "sharing it, e.g. factory-new servos that all answer as ID 1)")
             def make_plant(servo_id: int) -> Plant | None:
                 if plant_factory is not None:
                     return plant_factory(spec, servo_id, now)
@@ -91,6 +94,11 @@ class Emulator:
                 for servo_id in ids
             ]
         self.bus = EmulatedBus(servos, clock=clock, crc_error_reply=crc_error_reply)
+        self._one_at_a_time = connect == "one_at_a_time"
+        self._plugged_as = [(s.id, s.baud) for s in self.bus.servos]
+        if self._one_at_a_time:
+            for servo in self.bus.servos[1:]:
+                servo.connected = False
         self.bus_baud = bus_baud
         self.wire_timing = wire_timing
         self._rng = random.Random(seed)
@@ -134,6 +142,52 @@ class Emulator:
         """Transport and bus counters: packets, crc_errors, replies_sent, replies_dropped, ..."""
         with self._lock:
             return {**self.stats, **self.bus.stats}
+
+    def servo_table(self) -> list[dict]:
+        """Every servo in bus order (``index`` for :meth:`connect`): id, baud, model, connected, torque."""
+        with self._lock:
+            return [{"index": k, "id": s.id, "baud": s.baud, "model": s.spec.name, "connected": s.connected,
+                     "torque": s.torque_enabled} for k, s in enumerate(self.servos)]
+
+    # -- the user's hands -----------------------------------------------------------------
+    def connect(self, index: int) -> None:
+        """Plug servo number ``index`` (bus order, see :meth:`servo_table`) into the bus."""
+        with self._lock:
+            self._servo_at(index).connected = True
+
+    def disconnect(self, index: int) -> None:
+        """Unplug servo number ``index``: it hears and answers nothing until connected again."""
+        with self._lock:
+            self._servo_at(index).connected = False
+
+    def turn_by_hand(self, servo_id: int, ticks: float) -> None:
+        """Turn the shaft of servo ``servo_id`` (torque off) by ``ticks`` as the servo counts
+        them before Homing Offset and the Drive Mode reverse bit (``EmulatedServo.turn_by_hand``)."""
+        with self._lock:
+            self.servo(servo_id).turn_by_hand(ticks, self.clock())
+
+    def set_input_voltage(self, servo_id: int, volts: float) -> None:
+        """The supply voltage servo ``servo_id`` reports (Present Input Voltage), e.g. a weak supply."""
+        with self._lock:
+            self.servo(servo_id).input_voltage_v = float(volts)
+
+    def _servo_at(self, index: int) -> EmulatedServo:
+        if not 0 <= index < len(self.servos):
+            raise ConfigError(f"emulator servo index {index}: the bus has servos 0..{len(self.servos) - 1}")
+        return self.servos[index]
+
+    def _plug_in_next(self) -> None:
+        """One at a time: a broadcast Ping (the host looking for servos) once every plugged servo
+        has left the ID and baud it came with plugs in the next one, as the user does when
+        ``setup`` asks; the host's next look finds it."""
+        servos = self.bus.servos
+        plugged = [k for k, s in enumerate(servos) if s.connected]
+        if len(plugged) == len(servos):
+            self._one_at_a_time = False
+            return
+        if all((servos[k].id, servos[k].baud) != self._plugged_as[k] for k in plugged):
+            next_index = next(k for k, s in enumerate(servos) if not s.connected)
+            servos[next_index].connected = True
 
     # -- faults ---------------------------------------------------------------------------
     def apply_faults(self, faults: FaultOptions) -> None:
@@ -238,6 +292,9 @@ class Emulator:
             print_fn(f"link: {self.link}")
         ids = ", ".join(f"{s.id} ({s.spec.name}, {s.baud} baud)" for s in self.servos)
         print_fn(f"servos: {ids}")
+        if self._one_at_a_time:
+            print_fn("connected one at a time: the next servo is plugged in when the host looks for servos (broadcast "
+                     "ping) after the last one got a new ID or baud")
         self._arm_close_timer()
         try:
             self._serve()
@@ -302,6 +359,8 @@ class Emulator:
             self.stats["bytes_in"] += len(data)
             baud = self.current_baud
             results = self.bus.feed(data, baud, now=None, wall_time=received)
+            if self._one_at_a_time and any(_is_broadcast_ping(packet) for packet, _ in results):
+                self._plug_in_next()
             schedule = []
             line_free = received
             for packet, replies in results:
@@ -341,6 +400,11 @@ class Emulator:
             self.stats["replies_sent"] += 1
         except (BlockingIOError, OSError):
             self.stats["replies_dropped"] += 1  # host not reading: the bytes are lost
+
+
+def _is_broadcast_ping(packet) -> bool:
+    return (isinstance(packet, InstructionPacket) and packet.packet_id == BROADCAST_ID
+            and packet.instruction == Instruction.PING)
 
 
 def _check_fraction(name: str, fraction: float) -> None:

@@ -99,6 +99,8 @@ class EmulatedServo:
         self.input_voltage_v = self.spec.nominal_voltage_v if input_voltage_v is None else input_voltage_v
         self.temperature_c = self.spec.ambient_temperature_c if temperature_c is None else temperature_c
         self.boot_time_s = boot_time_s
+        #: False while the servo is unplugged from the bus (it hears nothing, see Emulator.connect).
+        self.connected = True
         self.memory = bytearray(self.spec.table_size)
         self._load_defaults(keep=())
         self._store(self.spec.item("ID"), servo_id)
@@ -312,6 +314,20 @@ class EmulatedServo:
         self._store(self.spec.item("Goal Position"), self.value("Present Position"))
         if self.memory[60] & _STARTUP_TORQUE_ON:
             self._apply(self.spec.item("Torque Enable"), 1, now)
+
+    def turn_by_hand(self, ticks: float, now: float) -> None:
+        """A hand turns the free shaft by ``ticks`` actual ticks (as the servo counts them
+        before Homing Offset and the reverse bit); refused while the torque holds it."""
+        self.update(now)
+        if self.torque_enabled:
+            raise ConfigError(f"servo ID {self.id} holds its position (Torque Enable = 1): a hand cannot turn it; "
+                              f"switch the torque off first")
+        turn = getattr(self.plant, "turn_by_hand", None)
+        if turn is not None:
+            turn(ticks, now)
+        else:
+            self._plant_reset(self.plant.present().position_ticks + ticks, now)
+        self._refresh_present(now)
 
     # -- write checking ---------------------------------------------------------------
     def _check_write(self, address: int, data: bytes) -> tuple[int, list[tuple[ControlItem, int]]]:

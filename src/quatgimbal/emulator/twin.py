@@ -73,6 +73,7 @@ class TwinPlant:
         self.twin, self.index, self.spec = twin, index, spec
         self.servo = twin.sim.servos[index]
         self._profile_type = 0
+        twin.sim.servo_torque(index, False)  # a servo powers up with Torque Enable = 0: the joint is free
 
     def reset(self, position_ticks: float, t: float) -> None:
         """A reboot or Clear: the shaft stays where it physically is; the goal follows it."""
@@ -104,6 +105,12 @@ class TwinPlant:
 
     def stop(self, t: float) -> None:
         self.reset(0.0, t)
+
+    def turn_by_hand(self, ticks: float, t: float) -> None:
+        """A hand turns this joint (torque off) by ``ticks`` of its servo."""
+        self.advance_to(t)
+        direction = self.twin.config.joints[self.index].servo.direction
+        self.twin.sim.turn_joint_by_hand(self.index, ticks / (direction * TICKS_PER_RAD))
 
     def advance_to(self, t: float) -> None:
         self.twin.advance_to(t)

@@ -237,6 +237,19 @@ class SimGimbal(Gimbal):
         return (ticks, j.direction * float(self._qvel[j.dof_adr]),
                 j.direction * float(self._actuator_force[j.actuator_id]))
 
+    def turn_joint_by_hand(self, index: int, delta: float) -> None:
+        """A hand turns joint ``index`` (config order) by ``delta`` rad and lets go: the joint
+        is placed there at rest and the physics continues (a joint holding torque is refused)."""
+        self._check_open()
+        if self._joint_torque[index]:
+            raise ValueError(f"{self.joint_names[index]}: the servo holds torque; switch it off before turning "
+                             f"the joint by hand")
+        j = self._gm.joints[index]
+        self._d.qpos[j.qpos_adr] += float(delta)
+        self._d.qvel[j.dof_adr] = 0.0
+        self._mj.mj_forward(self._m, self._d)
+        self._mj.mj_step1(self._m, self._d)  # keep the invariant: position/velocity stages current
+
     def _set_joint_torque(self, index: int, on: bool) -> None:
         m, d = self._m, self._d
         servo, j = self._servos[index], self._gm.joints[index]
