@@ -183,3 +183,43 @@ def test_a_missing_servo_is_one_line(servos, capsys):
     assert main(["servo", "set-id", "--port", emulator.port_path, "--id", "7", "--new-id", "8",
                  "--from-baud", "57600"]) == 2
     assert "no servo answered at ID 7" in one_error_line(capsys)
+
+
+class User:
+    """A user at the keyboard (``sys.stdin`` for ``input``): before answering the k-th
+    prompt, plugs in servo number k, as ``setup`` asks."""
+
+    def __init__(self, emulator):
+        self.emulator, self.prompts = emulator, 0
+
+    def readline(self) -> str:
+        if self.prompts:
+            self.emulator.connect(self.prompts)
+        self.prompts += 1
+        return "\n"
+
+
+def test_setup_waits_for_the_user_to_connect_each_servo(servos, capsys, monkeypatch):
+    emulator = servos([1, 1, 1])
+    emulator.disconnect(1)
+    emulator.disconnect(2)
+    user = User(emulator)
+    monkeypatch.setattr("sys.stdin", user)
+    assert main(["setup", "--config", CONFIG, "--port", emulator.port_path, "--wait", "10"]) == 0
+    assert user.prompts == 3
+    assert identities(emulator) == [(1, 1_000_000), (2, 1_000_000), (3, 1_000_000)]
+    out = capsys.readouterr().out
+    assert out.count("connect the servo for") == 3 and "press Enter" in out
+
+
+def test_emulate_command_serves_factory_servos_one_at_a_time(capsys):
+    from test_end_to_end import start_emulator, stop
+
+    proc, port = start_emulator("--ids", "1,1,1", "--model", "XM430-W350", "--one-at-a-time")
+    try:
+        assert main(["setup", "--config", CONFIG, "--port", port, "--yes", "--wait", "30"]) == 0
+        assert main(["servo", "list", "--port", port, "--baud", "1000000"]) == 0
+        out = capsys.readouterr().out
+        assert [line.split()[0] for line in out.splitlines() if "XM430-W350" in line.split()[1:2]] == ["1", "2", "3"]
+    finally:
+        stop(proc)

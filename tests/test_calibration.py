@@ -33,7 +33,7 @@ TRUE_DIRECTIONS = {"yaw": 1, "roll": 1, "pitch": -1}
 IMBALANCE = "[20, 0, -40]"
 
 
-def write_config(path: Path, zeros=None, directions=None, imbalance=None) -> Path:
+def write_config(path: Path, zeros=None, directions=None, imbalance=None, p_gain=None) -> Path:
     """The shipped XM430 config with the given mounting, an absolute twin_model, and a
     latency timer and bus watchdog that tolerate a loaded 2-core machine (the emulator is
     another process, and may wait tens of ms for a core)."""
@@ -43,6 +43,8 @@ def write_config(path: Path, zeros=None, directions=None, imbalance=None) -> Pat
     assert "latency_timer_ms = 50" in text and "bus_watchdog_ms = 2000" in text
     if imbalance:
         text = text.replace("mass_kg = 0.35", f"mass_kg = 0.35\nimbalance_mm = {imbalance}")
+    if p_gain:
+        text = text.replace("p_gain = 4000", f"p_gain = {p_gain}")
     head, *joints = text.split("[[joints]]")
     for i, name in enumerate(JOINTS):
         if zeros:
@@ -56,11 +58,12 @@ def write_config(path: Path, zeros=None, directions=None, imbalance=None) -> Pat
 
 @pytest.fixture
 def twin(tmp_path):
-    """``twin(zeros, directions, imbalance)`` -> the emulated gimbal mounted that way."""
+    """``twin(zeros, directions, imbalance, p_gain)`` -> the emulated gimbal mounted that way
+    (``p_gain``: what its servos really do, whatever the host writes)."""
     started = []
 
-    def make(zeros=TRUE_ZEROS, directions=TRUE_DIRECTIONS, imbalance=None):
-        true_config = write_config(tmp_path / "truth" / "gimbal.toml", zeros, directions, imbalance)
+    def make(zeros=TRUE_ZEROS, directions=TRUE_DIRECTIONS, imbalance=None, p_gain=None):
+        true_config = write_config(tmp_path / "truth" / "gimbal.toml", zeros, directions, imbalance, p_gain)
         emulator = EmulatorProcess.twin(true_config)
         started.append(emulator)
         return emulator
@@ -167,6 +170,36 @@ def test_calibration_recovers_offsets_and_a_reversed_direction_to_the_tick(tmp_p
         assert np.degrees(np.abs(meas - cmd).max()) < 3.0, f"{j}: the joint does not follow the approach"
 
 
+class User:
+    """A user at the keyboard (``sys.stdin`` for ``input``): holds the gimbal at home for
+    the first prompt, turns every joint ``ticks`` the positive way before the second."""
+
+    def __init__(self, emulator, ticks: int):
+        self.emulator, self.ticks, self.prompts = emulator, ticks, 0
+
+    def readline(self) -> str:
+        if self.prompts == 1:
+            for servo_id, name in enumerate(JOINTS, start=1):
+                self.emulator.turn_by_hand(servo_id, self.ticks * TRUE_DIRECTIONS[name])
+        self.prompts += 1
+        return "\n"
+
+
+def test_interactive_calibration_asks_for_home_then_a_turn(tmp_path, twin, capsys, monkeypatch):
+    emulator = twin()
+    host = write_config(tmp_path / "host" / "gimbal.toml")
+    user = User(emulator, ticks=120)
+    monkeypatch.setattr("sys.stdin", user)
+    assert main(["calibrate", "--config", str(host), "--port", emulator.port_path]) == 0
+    assert user.prompts == 2
+    out = capsys.readouterr().out
+    assert "hold the gimbal at its home pose" in out
+    assert "pitch (positive = counter-clockwise about its axis [0.0, 1.0, 0.0], right-hand rule: nose down)" in out
+    cfg = config.load(host)
+    assert {j.name: (j.servo.zero_offset_ticks, j.servo.direction) for j in cfg.joints} == {
+        name: (TRUE_ZEROS[name], TRUE_DIRECTIONS[name]) for name in JOINTS}
+
+
 def test_calibrate_refuses_limits_beyond_one_turn_and_writes_nothing(tmp_path, twin, capsys):
     emulator = twin(zeros={**TRUE_ZEROS, "yaw": 2300})  # yaw's +-175 deg then need ticks 309..4291
     host = write_config(tmp_path / "host" / "gimbal.toml")
@@ -217,3 +250,21 @@ def test_check_flags_a_reversed_direction_and_a_10_degree_zero_error(tmp_path, t
     roll = [line for line in out.splitlines() if line.strip().startswith("roll: zero looks off by about")]
     assert roll and re.search(r"about ([-+]\d+) deg", roll[0]).group(1) in ("+10", "-10", "+9", "-9", "+11", "-11")
     assert "check: problems on yaw, roll, pitch" in out
+
+
+def test_check_flags_a_servo_much_softer_than_its_config(tmp_path, twin, capsys):
+    emulator = twin(imbalance=IMBALANCE, p_gain=300)  # the config says 4000
+    host = write_config(tmp_path / "host" / "gimbal.toml", TRUE_ZEROS, TRUE_DIRECTIONS, IMBALANCE)
+    assert main(["check", "--config", str(host), "--port", emulator.port_path]) == 1
+    out = capsys.readouterr().out
+    assert "pitch: steady error" in out and "a weak P gain (p_gain)" in out
+    assert "direction looks flipped" not in out and "zero looks off" not in out
+
+
+def test_check_without_the_simulator_model_says_which_key(tmp_path, capsys):
+    host = write_config(tmp_path / "gimbal.toml")
+    host.write_text(re.sub(r"twin_model = .*\n", "", host.read_text()))
+    assert main(["check", "--config", str(host), "--port", "/dev/null"]) == 2
+    line = one_error_line(capsys)
+    assert "backend.twin_model: missing; check compares the gimbal with the simulator" in line
+

@@ -81,6 +81,9 @@ def check(args) -> int:
     from ..sim.backend import SimGimbal
 
     cfg, port = _load_dynamixel(args, "check")
+    if cfg.backend.twin_model is None:
+        raise ConfigError(f"{cfg.path}: backend.twin_model: missing; check compares the gimbal with the simulator "
+                          f"and needs this gimbal's MuJoCo scene (e.g. twin_model = \"../sim/gimbal3_xm430/scene.xml\")")
     sim_cfg = twin_sim_config(cfg)  # the prediction needs the gimbal's MuJoCo model: fail before moving
     for index, joint in enumerate(cfg.joints):
         if not joint.limits[0] <= -math.radians(10.0) < math.radians(10.0) <= joint.limits[1]:

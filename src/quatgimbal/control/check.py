@@ -42,7 +42,7 @@ LAG_RANGE = (-0.1, 0.4)
 LAG_STEP = 0.005
 #: Thresholds of the findings.
 LAG_MARGIN_S = 0.04
-OVERSHOOT_MARGIN = math.radians(1.0)
+OVERSHOOT_MARGIN = math.radians(0.5)
 STEADY_MARGIN = math.radians(0.3)
 ZERO_TOLERANCE = math.radians(3.0)
 LOW_VOLTAGE_FRACTION = 0.9
