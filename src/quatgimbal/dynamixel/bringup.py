@@ -1,6 +1,7 @@
-"""Servo bring-up on a bus: list, give an ID and baud rate, factory-reset, guided setup.
+"""Servo bring-up on a bus: list the servos, give one an ID and a baud rate, factory-reset it.
 
-Behind ``quatgimbal servo list|set-id|set-baud|factory-reset`` and ``quatgimbal setup``.
+Behind ``quatgimbal servo list|set-id|set-baud|factory-reset`` (and :mod:`.setup`, the
+guided ``quatgimbal setup``).
 Every change follows one pattern: find the servo (the bauds tried in order), refuse when
 more than one servo answers at its ID (factory-new servos are all ID 1 at 57600, so two
 connected at once collide) or when the new ID is taken, switch its torque off (ID, Baud
@@ -10,7 +11,9 @@ Telling one answer from two: two servos with the same ID answer the same ping at
 :func:`count_answers` sends a Ping and keeps every byte until the reply timeout: nothing
 is no servo; exactly one valid status packet is one servo; two valid packets (servos with
 different Return Delay Times) or bytes that do not parse (two transmissions on one wire)
-in every attempt is more than one. Noise would not garble three pings in a row.
+in every attempt is more than one. Noise would not garble three pings in a row. The
+reply timeout is generous (:data:`LATENCY_TIMER_MS`): a late reply to one ping arriving
+during the next would look like a second servo.
 
 Register addresses come from :mod:`.control_table`. These functions never print: they
 report through ``say`` callbacks and return data; the CLI formats.
@@ -45,6 +48,8 @@ RESTART_TIMEOUT_S = 3.0
 #: A broadcast ping waits for this many status packets' worth of bytes (the SDK's own wait).
 _BROADCAST_WAIT_BYTES = 253 * 14
 _PING_REPLY_BYTES = 14
+#: The SDK's latency timer for bring-up: replies may take ~100 ms (nothing here is time-critical).
+LATENCY_TIMER_MS = 50
 
 
 MODE_NAMES = {0: "current", 1: "velocity", 3: "position", 4: "extended position", 5: "current-based position",
@@ -87,7 +92,7 @@ class ServoInfo:
 # --------------------------------------------------------------------------- finding servos
 
 
-def open_bus(port: str, baud: int, latency_timer_ms: int = 16) -> Bus:
+def open_bus(port: str, baud: int, latency_timer_ms: int = LATENCY_TIMER_MS) -> Bus:
     """A bus without retries (bring-up decides itself what a missing answer means)."""
     return Bus(port, baud, latency_timer_ms=latency_timer_ms, retries=0).open()
 

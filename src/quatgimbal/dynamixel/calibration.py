@@ -59,16 +59,15 @@ class Calibration:
     date: str
     joints: tuple[JointCalibration, ...]
 
-    def by_joint(self) -> dict[str, JointCalibration]:
-        return {j.joint: j for j in self.joints}
-
 
 class CalibrationBus:
     """The configured servos, released for calibration (torque off, raw-tick state).
 
-    ``open()`` pings each servo (model check), reads its identity, switches its torque off
-    and sets Drive Mode 0, Homing Offset 0 and Operating Mode 3 where they differ;
-    ``changes`` lists what was set. The torque stays off on close (the user holds the gimbal).
+    Entering it (``with CalibrationBus(cfg, port) as bus:``) pings each servo (model check),
+    reads its identity (``identity``: {joint: (firmware, Model Information)}), switches its
+    torque off and sets Drive Mode 0, Homing Offset 0 and Operating Mode 3 where they
+    differ; ``changes`` says what was set. The torque stays off on leaving (the user holds
+    the gimbal).
     """
 
     def __init__(self, cfg: "GimbalConfig", port: str | None = None):
@@ -98,8 +97,8 @@ class CalibrationBus:
         bus, servo_id = self.bus, joint.servo.id
         number = bus.ping(servo_id)
         if number != MODEL_NUMBERS[joint.servo.model]:
-            raise BackendError(f"{bus.label(servo_id)}: {self.cfg.path} (joints[{index}].servo.model) expects a "
-                               f"{joint.servo.model}, but the servo {bus.where()} is a {model_name(number)}: fix "
+            raise BackendError(f"{bus.label(servo_id)}: {self.cfg.path} (joints[{index}].servo.model) expects an "
+                               f"{joint.servo.model}, but the servo {bus.where()} is an {model_name(number)}: fix "
                                f"the config, or run `quatgimbal setup` to give each servo its joint's ID")
         firmware = bus.read_int(servo_id, FIRMWARE_VERSION, 1, "a read of Firmware Version (6)")
         information = bus.read_int(servo_id, MODEL_INFORMATION, 4, "a read of Model Information (2)")

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ..errors import BackendError
-from .bringup import FACTORY_BAUD, Change, collision_message, broadcast_ids, bus_at, count_answers, set_baud, \
+from .bringup import FACTORY_BAUD, FACTORY_ID, Change, collision_message, broadcast_ids, bus_at, count_answers, set_baud, \
     set_id
 from .control_table import model_name
 
@@ -44,6 +44,7 @@ def bring_up(cfg: "GimbalConfig", port: str, *, ask: Callable[[str], None], say:
     servo alone (the CLI waits for Enter, or not with ``--yes``); then the one new servo
     (at the factory 57600 baud, or at the config's baud under an ID no joint has yet) is
     looked for until ``wait_s`` has passed, given the joint's ID and baud and verified.
+    Returns the joints in config order.
     """
     target = cfg.backend.baud
     steps: list[SetupStep] = []
@@ -60,6 +61,9 @@ def bring_up(cfg: "GimbalConfig", port: str, *, ask: Callable[[str], None], say:
             else:
                 pending.append((index, joint))
     done_ids = {step.id for step in steps}
+    # A joint whose servo keeps the factory identity (ID 1 at 57600) goes last: once it is
+    # set up, every new factory servo would collide with it.
+    pending.sort(key=lambda item: (item[1].servo.id, target) == (FACTORY_ID, FACTORY_BAUD))
     for index, joint in pending:
         ask(f"connect the servo for {joint.name} ({joint.servo.model}) to the bus, with no other new servo "
             f"connected")
