@@ -116,6 +116,8 @@ def test_the_loader_applies_the_calibration_file_next_to_the_config(tmp_path):
     (lambda t: t.replace("direction = -1", "direction = 0"), "joints.pitch.direction: expected one of 1, -1"),
     (lambda t: t.replace("zero_offset_ticks = 2200", "zero_offset_ticks = 5000"),
      "joints.pitch.zero_offset_ticks: expected a value in [0, 4095]"),
+    (lambda t: t.replace("calibrated = 2026-12-18T04:00:00Z", 'calibrated = "today"'),
+     "calibrated: expected a date and time such as 2026-12-18T04:00:00Z, got str 'today'"),
 ])
 def test_a_bad_calibration_file_names_file_and_key(tmp_path, edit, message):
     path = write_config(tmp_path / "gimbal.toml")

@@ -204,6 +204,9 @@ def apply_calibration(cfg: GimbalConfig, path: Path) -> GimbalConfig:
     """
     data = read_toml(path, "no such calibration file")
     top = Table(path, "", data)
+    if cfg.backend.kind != "dynamixel":
+        top.fail(f"{cfg.path.name} is a {cfg.backend.kind} config: a calibration applies to Dynamixel servos; "
+                 f"delete this file")
     date = top.get("calibrated", datetime.datetime)
     top.get("config", str, "")
     table = top.table("joints")

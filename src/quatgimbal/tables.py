@@ -7,6 +7,8 @@ so an error always reads ``<file>: <key.path>: <what was expected>, got <what ca
 
 from __future__ import annotations
 
+import datetime
+
 import math
 from pathlib import Path
 from typing import Any
@@ -81,7 +83,8 @@ def _is_kind(value, kind) -> bool:
 
 def _kind_name(kind) -> str:
     return {float: "a number", int: "an integer", str: "a string", bool: "true or false",
-            list: "a list", dict: "a table"}.get(kind, str(kind))
+            list: "a list", dict: "a table",
+            datetime.datetime: "a date and time such as 2026-12-18T04:00:00Z"}.get(kind, str(kind))
 
 
 def _describe(value) -> str:
