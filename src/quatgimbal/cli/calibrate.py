@@ -101,7 +101,7 @@ def check(args) -> int:
         measured = drive(gimbal, plan, scale)
     sim = SimGimbal(sim_cfg, initial_positions=start)
     try:
-        predicted = replay(sim, plan, measured, np.ones(len(models)))
+        predicted = replay(sim, measured, np.ones(len(models)))
     finally:
         sim.close()
     resolution = np.array([effort_resolution(m) for m in models]) * scale

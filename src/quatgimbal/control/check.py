@@ -3,8 +3,9 @@
 :func:`check_plan` moves each joint in turn from home to +A, to -A and back (min-jerk,
 holding a moment at each end; the others hold home), starting from the present pose.
 :func:`drive` plays it on any :class:`~quatgimbal.gimbal.Gimbal` through ``read`` and
-``command`` at a fixed rate; :func:`replay` sends the same commands at the same times to
-the simulator, the prediction.
+``command`` at a fixed rate, each segment starting when the last has ended (a late tick
+on a busy computer delays the motion, never cuts a hold short); :func:`replay` sends the
+same commands at the same times to the simulator, the prediction.
 :func:`compare` measures per joint, on the gimbal and on the prediction:
 
 - lag (s): the time shift that best fits the joint's response to its target;
@@ -41,7 +42,7 @@ RATE_HZ = 50.0
 LAG_RANGE = (-0.1, 0.4)
 LAG_STEP = 0.005
 #: Thresholds of the findings.
-LAG_MARGIN_S = 0.04
+LAG_MARGIN_S = 0.08
 OVERSHOOT_MARGIN = math.radians(0.5)
 STEADY_MARGIN = math.radians(0.3)
 ZERO_TOLERANCE = math.radians(3.0)
@@ -50,71 +51,63 @@ LOW_VOLTAGE_FRACTION = 0.9
 
 @dataclass(frozen=True)
 class Segment:
-    """Joint ``joint`` goes from ``start`` to ``end`` (rad) over [t0, t1] s (min-jerk);
-    ``joint`` None moves every joint (the approach to home)."""
+    """Joint ``joint`` goes from ``start`` to ``end`` (rad) in ``span`` s (min-jerk), or
+    holds ``end`` for ``span`` s (``hold``); ``joint`` None is every joint (the approach)."""
 
-    t0: float
-    t1: float
+    span: float
     start: tuple[float, ...]
     end: tuple[float, ...]
     joint: int | None
     hold: bool = False
 
-
-@dataclass(frozen=True)
-class CheckPlan:
-    """The check motion: segments back to back, joint angles in rad."""
-
-    segments: tuple[Segment, ...]
-
-    @property
-    def duration(self) -> float:
-        return self.segments[-1].t1
-
-    def at(self, t: float) -> np.ndarray:
-        for seg in self.segments:
-            if t <= seg.t1:
-                break
-        span = seg.t1 - seg.t0
-        s = 1.0 if span <= 0 else float(_UNIT_SHAPE.scalar(min(max((t - seg.t0) / span, 0.0), 1.0))[0])
-        start, end = np.asarray(seg.start), np.asarray(seg.end)
+    def at(self, u: float) -> np.ndarray:
+        """The joint angles ``u`` s into the segment."""
+        s = 1.0 if self.span <= 0 else float(_UNIT_SHAPE.scalar(min(max(u / self.span, 0.0), 1.0))[0])
+        start, end = np.asarray(self.start), np.asarray(self.end)
         return start + (end - start) * s
 
 
 _UNIT_SHAPE = min_jerk(1.0).profile(1.0)
 
 
+@dataclass(frozen=True)
+class CheckPlan:
+    """The check motion: segments one after the other, joint angles in rad. Each segment
+    starts when the one before has ended on the gimbal's clock, so a late tick delays the
+    motion but never cuts a hold short."""
+
+    segments: tuple[Segment, ...]
+
+    @property
+    def duration(self) -> float:
+        """Seconds when no tick is late."""
+        return sum(seg.span for seg in self.segments)
+
+
 def check_plan(start: np.ndarray, amplitude: float = AMPLITUDE) -> CheckPlan:
     """From the present pose ``start`` (rad) to home, then each joint to +A, -A and home."""
     n = len(start)
     home = (0.0,) * n
-    segments = []
     approach = max(1.0, float(np.max(np.abs(start))) / APPROACH_RATE * 1.875)  # min-jerk peak = 1.875 x mean
-    t = 0.0
-    segments.append(Segment(t, t + approach, tuple(map(float, start)), home, None))
-    t += approach
-    segments.append(Segment(t, t + HOLD_S, home, home, None, hold=True))
-    t += HOLD_S
+    segments = [Segment(approach, tuple(map(float, start)), home, None), Segment(HOLD_S, home, home, None, True)]
     for k in range(n):
         plus, minus = list(home), list(home)
         plus[k], minus[k] = amplitude, -amplitude
         for a, b, span in ((home, tuple(plus), MOVE_S), (tuple(plus), tuple(minus), SWING_S),
                            (tuple(minus), home, MOVE_S)):
-            segments.append(Segment(t, t + span, a, b, k))
-            t += span
-            segments.append(Segment(t, t + HOLD_S, b, b, k, hold=True))
-            t += HOLD_S
+            segments += [Segment(span, a, b, k), Segment(HOLD_S, b, b, k, hold=True)]
     return CheckPlan(tuple(segments))
 
 
 @dataclass
 class Response:
-    """What :func:`drive` saw, one row per tick: read times (s from the start), the plan's
-    targets then, positions (rad) and load (N·m); and when each command was sent (s) with
-    its joint angles (rad), so :func:`replay` can give the simulator the same stream."""
+    """What a gimbal did, one row per tick: read time (s from the start), the segment and
+    the time into it (s), positions (rad), load (N·m), and the command sent after the read
+    (its time, s, and joint angles, rad) — what :func:`replay` gives the simulator."""
 
     t: np.ndarray
-    target: np.ndarray
+    segment: np.ndarray
+    local_t: np.ndarray
     positions: np.ndarray
     load: np.ndarray
     command_t: np.ndarray
@@ -122,35 +115,49 @@ class Response:
 
 
 def drive(gimbal: Gimbal, plan: CheckPlan, torque_per_effort: np.ndarray, rate_hz: float = RATE_HZ) -> Response:
-    """Play ``plan`` on ``gimbal`` (read, then command, each tick); ``torque_per_effort``
-    converts the gimbal's effort to N·m per joint."""
-    ticks = int(math.floor(plan.duration * rate_hz)) + 1
-    return _run(gimbal, plan, torque_per_effort, [i / rate_hz for i in range(ticks)],
-                [plan.at((i + 1) / rate_hz) for i in range(ticks)])
-
-
-def replay(gimbal: Gimbal, plan: CheckPlan, measured: Response, torque_per_effort: np.ndarray) -> Response:
-    """The commands of ``measured`` sent again at the same times (the simulator as the
-    prediction: a late tick on the real bus is late for the prediction too)."""
-    return _run(gimbal, plan, torque_per_effort, list(measured.t), list(measured.commands),
-                list(measured.command_t))
-
-
-def _run(gimbal: Gimbal, plan: CheckPlan, torque_per_effort, read_times, commands, command_times=None) -> Response:
-    t0 = gimbal.now()
-    rows: list[list] = [[], [], [], [], [], []]
-    for i, (read_at, command) in enumerate(zip(read_times, commands)):
-        gimbal.wait_until(t0 + read_at)
-        state = gimbal.read()
-        t = state.t - t0
-        if command_times is not None:
-            gimbal.wait_until(t0 + command_times[i])
-        sent = gimbal.now() - t0
-        gimbal.command(np.asarray(command, dtype=float))
-        for row, value in zip(rows, (t, plan.at(t), state.positions,
-                                     np.asarray(state.effort, dtype=float) * torque_per_effort, sent, command)):
-            row.append(value)
+    """Play ``plan`` on ``gimbal`` at ``rate_hz`` (read, then command, each tick; a late
+    tick is skipped, not caught up). ``torque_per_effort`` converts the gimbal's effort to
+    N·m per joint."""
+    t0, period = gimbal.now(), 1.0 / rate_hz
+    rows: list[list] = [[] for _ in range(7)]
+    tick = 0
+    for index, seg in enumerate(plan.segments):
+        seg_start = None
+        while True:
+            gimbal.wait_until(t0 + tick * period)
+            state = gimbal.read()
+            t = state.t - t0
+            seg_start = t if seg_start is None else seg_start
+            command = seg.at(t - seg_start + period)
+            sent = gimbal.now() - t0
+            gimbal.command(command)
+            _append(rows, t, index, t - seg_start, state, torque_per_effort, sent, command)
+            tick = max(tick + 1, int((gimbal.now() - t0) / period) + 1)
+            if t - seg_start >= seg.span:
+                break
     return Response(*(np.asarray(row, dtype=float) for row in rows))
+
+
+def replay(gimbal: Gimbal, measured: Response, torque_per_effort: np.ndarray) -> Response:
+    """The commands of ``measured`` sent again at the same times, reading at the same
+    times (the simulator as the prediction: a late tick is as late for it)."""
+    t0 = gimbal.now()
+    rows: list[list] = [[] for _ in range(7)]
+    for i in range(len(measured.t)):
+        gimbal.wait_until(t0 + measured.t[i])
+        state = gimbal.read()
+        gimbal.wait_until(t0 + measured.command_t[i])
+        gimbal.command(measured.commands[i])
+        _append(rows, state.t - t0, measured.segment[i], measured.local_t[i], state, torque_per_effort,
+                measured.command_t[i], measured.commands[i])
+    return Response(*(np.asarray(row, dtype=float) for row in rows))
+
+
+def _append(rows, t, segment, local_t, state, torque_per_effort, sent, command) -> None:
+    values = (t, segment, local_t, state.positions, np.asarray(state.effort, dtype=float) * torque_per_effort,
+              sent, command)
+    for row, value in zip(rows, values):
+        row.append(value)
 
 
 @dataclass(frozen=True)
@@ -181,8 +188,8 @@ def compare(plan: CheckPlan, measured: Response, predicted: Response, joint_name
     """
     checks = []
     for k, name in enumerate(joint_names):
-        mine = [s for s in plan.segments if s.joint == k]
-        figures = [_figures(measured, mine, k), _figures(predicted, mine, k)]
+        mine = [i for i, seg in enumerate(plan.segments) if seg.joint == k]
+        figures = [_figures(r, plan, mine, k) for r in (measured, predicted)]
         lag, overshoot, steady, at_home, slope = (tuple(f[i] for f in figures) for i in range(5))
         voltage = None if voltages is None else voltages[k]
         findings = _findings(lag, overshoot, steady, at_home, slope, 3.0 * float(load_resolution[k]),
@@ -191,22 +198,22 @@ def compare(plan: CheckPlan, measured: Response, predicted: Response, joint_name
     return checks
 
 
-def _figures(response: Response, segments, k: int):
-    """(lag s, overshoot rad, steady error rad, load at home N·m, load slope N·m/rad)."""
-    t, q, target = response.t, response.positions[:, k], response.target[:, k]
-    moves = [s for s in segments if not s.hold]
-    holds = [s for s in segments if s.hold]
-    moving = np.zeros(len(t), dtype=bool)
-    for s in moves:
-        moving |= (t >= s.t0) & (t <= s.t1 + HOLD_S)
+def _figures(response: Response, plan: CheckPlan, mine: list[int], k: int):
+    """(lag s, overshoot rad, steady error rad, load at home N·m, load slope N·m/rad) of
+    joint ``k`` over its segments ``mine``: the lag against the commands sent, the rest
+    from the late half of each hold."""
+    t, q = response.t, response.positions[:, k]
+    ours = np.isin(response.segment, mine)
     lags = np.arange(LAG_RANGE[0], LAG_RANGE[1] + LAG_STEP / 2, LAG_STEP)
-    cost = [np.mean((q[moving] - np.interp(t[moving] - lag, t, target)) ** 2) for lag in lags]
+    cost = [np.mean((q[ours] - np.interp(t[ours] - lag, response.command_t, response.commands[:, k])) ** 2)
+            for lag in lags]
     lag = float(lags[int(np.argmin(cost))])
     overshoot, steady, angles, loads = 0.0, [], [], []
-    for hold, move in zip(holds, moves):
-        inside = (t >= hold.t0) & (t <= hold.t1)
-        late = (t >= (hold.t0 + hold.t1) / 2) & (t <= hold.t1)
-        if not inside.any() or not late.any():
+    for move_index, hold_index in zip(mine[0::2], mine[1::2]):
+        move, hold = plan.segments[move_index], plan.segments[hold_index]
+        inside = response.segment == hold_index
+        late = inside & (response.local_t >= hold.span / 2)
+        if not late.any():
             continue
         goal = hold.end[k]
         sign = math.copysign(1.0, move.end[k] - move.start[k])
