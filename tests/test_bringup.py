@@ -15,9 +15,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from quatgimbal.cli import main
-from quatgimbal.dynamixel.protocol import build_status, parse_status_stream
-from quatgimbal.emulator import EmulatorProcess
+from quatgimbal.dynamixel.protocol import build_instruction, build_status, parse_status_stream
+from quatgimbal.emulator import EmulatedBus, EmulatedServo, EmulatorProcess, ManualClock
 from quatgimbal.emulator.collision import collide, uart_bits, uart_decode
+from quatgimbal.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = str(ROOT / "configs/dxl-3axis-xm430.toml")
@@ -67,6 +68,35 @@ def test_two_servos_answering_at_once_garble_the_status_packet():
     assert garbled != PING_STATUS
     with pytest.raises(ValueError):
         parse_status_stream(garbled)
+
+
+def test_servos_sharing_an_id_collide_on_the_bus_and_an_unplugged_one_hears_nothing():
+    servos = [EmulatedServo("XM430-W350", 1, now=0.0), EmulatedServo("XM430-W350", 1, now=0.0)]
+    bus = EmulatedBus(servos, clock=ManualClock(0.0))
+    ping = build_instruction(1, 0x01)
+    garbled = bus.process(ping, 57600, now=0.0)
+    assert bus.stats["collisions"] == 1
+    with pytest.raises(ValueError):
+        parse_status_stream(garbled)
+    servos[1].connected = False
+    assert bus.process(ping, 57600, now=0.1) == PING_STATUS
+    # a write to the shared ID reaches both; the one unplugged keeps its old ID
+    bus.process(build_instruction(1, 0x03, bytes((7, 0, 5))), 57600, now=0.2)
+    assert [s.id for s in servos] == [5, 1]
+
+
+def test_a_hand_turns_a_free_shaft_but_not_one_holding_torque():
+    servo = EmulatedServo("XM430-W350", 1, now=0.0)
+    before = servo.read_value("Present Position", 0.0)
+    servo.turn_by_hand(50, 0.1)
+    assert servo.read_value("Present Position", 0.1) == before + 50
+    servo.write(10, b"\x01", 0.2)  # Drive Mode reverse: the servo counts the other way
+    turned = servo.read_value("Present Position", 0.2)
+    servo.turn_by_hand(50, 0.3)
+    assert servo.read_value("Present Position", 0.3) == turned - 50
+    servo.write(64, b"\x01", 0.4)
+    with pytest.raises(ConfigError, match="holds its position"):
+        servo.turn_by_hand(50, 0.5)
 
 
 # ------------------------------------------------------------------ setup
