@@ -176,7 +176,13 @@ def test_set_id_refuses_a_taken_id(servos, capsys):
 
 
 def test_set_id_and_set_baud_write_with_torque_off_and_verify(servos, capsys):
+    from quatgimbal.dynamixel.bus import Bus
+
     emulator = servos([1])
+    bus = Bus(emulator.port_path, 57600, latency_timer_ms=50).open()
+    bus.write(1, 64, 1, 1)  # torque on: an EEPROM write now would be refused (Access error)
+    bus.close()
+    assert emulator.servo_table()[0]["torque"] is True
     assert main(["servo", "set-id", "--port", emulator.port_path, "--id", "1", "--new-id", "3"]) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
         "XM430-W350: ID 1 at 57600 baud -> ID 3 at 57600 baud, verified by ping")
@@ -184,6 +190,7 @@ def test_set_id_and_set_baud_write_with_torque_off_and_verify(servos, capsys):
     assert capsys.readouterr().out.splitlines()[-1] == (
         "XM430-W350: ID 3 at 57600 baud -> ID 3 at 1000000 baud, verified by ping")
     assert identities(emulator) == [(3, 1_000_000)]
+    assert emulator.servo_table()[0]["torque"] is False
     # it answers only at its new baud now
     assert main(["servo", "list", "--port", emulator.port_path, "--baud", "57600"]) == 2
     assert "no servo answered" in one_error_line(capsys)

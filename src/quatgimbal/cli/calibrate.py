@@ -66,7 +66,7 @@ def calibrate(args) -> int:
     default = config_module.calibration_path(cfg.path)
     where = ("the config loader applies it to " + cfg.path.name if out.resolve() == default.resolve()
              else f"the config loader applies only {default.name}: move it there to use it")
-    print(f"calibration written to {out} ({where}; {cfg.path.name} itself is unchanged)")
+    print(f"calibration written to {out} ({where}; {cfg.path.name} itself is unchanged); the torque stays off")
     return 0
 
 
