@@ -20,7 +20,7 @@ from .output import cli_advice
 EXIT_ERROR = 2
 EXIT_INTERRUPT = 130
 #: the modules of this package that add commands, in --help order
-COMMAND_MODULES = ("demo", "motion", "plot", "servos", "replay", "configs")
+COMMAND_MODULES = ("demo", "motion", "plot", "servos", "bringup", "calibrate", "replay", "configs")
 
 
 def build_parser() -> argparse.ArgumentParser:
