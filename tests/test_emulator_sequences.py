@@ -54,8 +54,19 @@ def item_bytes(rng: random.Random, item) -> bytes:
 
 
 def random_item(rng: random.Random, spec):
+    """A favourite item mostly, any other sometimes; never ID (see ``id_write``): two servos
+    given one ID collide on the bus, which is the host's mistake, not the emulator's."""
     names = [n for n in FAVOURITES if n in spec.by_name]
-    return spec.by_name[rng.choice(names)] if rng.random() < 0.85 else rng.choice(spec.items)
+    if rng.random() < 0.85:
+        return spec.by_name[rng.choice(names)]
+    return rng.choice([item for item in spec.items if item.name != "ID"])
+
+
+def id_write(rng: random.Random, spec, ids: list[int]) -> bytes:
+    """WRITE parameters giving a servo a new ID that no other servo has."""
+    item = spec.by_name["ID"]
+    new_id = rng.choice([i for i in range(253) if i not in ids])
+    return u16(item.address) + bytes((new_id,))
 
 
 def u16(value: int) -> bytes:
@@ -67,6 +78,8 @@ def random_packet(rng: random.Random, spec, ids: list[int]) -> bytes:
     some = rng.sample(ids, rng.randint(1, len(ids)))
     target = rng.choice(ids) if rng.random() < 0.95 else rng.randrange(253)
     kind = rng.random()
+    if kind < 0.01:
+        return build_instruction(rng.choice(ids), Instruction.WRITE, id_write(rng, spec, ids))
     if kind < 0.45:
         item = random_item(rng, spec)
         inst = Instruction.WRITE if rng.random() < 0.9 else Instruction.REG_WRITE
@@ -101,8 +114,8 @@ def random_packet(rng: random.Random, spec, ids: list[int]) -> bytes:
         return build_instruction(rng.choice([target, 0xFE]), Instruction.ACTION)
     if kind < 0.93:
         return build_instruction(target, Instruction.REBOOT)
-    if kind < 0.95:
-        return build_instruction(target, Instruction.FACTORY_RESET, bytes((rng.choice([0x00, 0x01, 0x02, 0xFF]),)))
+    if kind < 0.95:  # a reset of everything but the ID (0xFF would give two servos ID 1)
+        return build_instruction(target, Instruction.FACTORY_RESET, bytes((rng.choice([0x00, 0x01, 0x02]),)))
     if kind < 0.97:
         return build_instruction(target, Instruction.CLEAR, bytes((0x01, 0x44, 0x58, 0x4C, 0x22)))
     return build_instruction(target, Instruction.CONTROL_TABLE_BACKUP, bytes((0x01, 0x43, 0x54, 0x52, 0x4C)))

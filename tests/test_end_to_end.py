@@ -49,8 +49,12 @@ def host_config(tmp_path) -> Path:
     """The shipped Dynamixel config with a latency timer that tolerates a loaded CI
     machine (the emulator is another process, scheduled by the OS like a USB adapter)."""
     text = (ROOT / "configs/dxl-3axis-xm430.toml").read_text()
-    text = text.replace("latency_timer_ms = 1 ", "latency_timer_ms = 10 ")
-    assert "latency_timer_ms = 10" in text
+    # 50 ms, as the in-process emulator tests use: a loaded 2-core machine was seen to leave
+    # the emulator process unscheduled for longer than 10 ms x (retries + 1)
+    # (and a bus watchdog to match, above twice the reply timeout)
+    text = text.replace("latency_timer_ms = 1 ", "latency_timer_ms = 50 ")
+    text = text.replace("bus_watchdog_ms = 100 ", "bus_watchdog_ms = 1000 ")
+    assert "latency_timer_ms = 50" in text and "bus_watchdog_ms = 1000" in text
     path = tmp_path / "dxl-3axis-xm430.toml"
     path.write_text(text)
     return path
@@ -195,11 +199,7 @@ def test_a_run_through_five_percent_packet_loss_records_the_bus_health(tmp_path,
     proc, port = start_emulator("--config", "configs/dxl-3axis-xm430.toml", "--drop", "0.05", "--seed", "7")
     try:
         out = tmp_path / "run"
-        config = host_config(tmp_path)
-        # retried losses on a loaded machine can stall a tick past the shipped 100 ms watchdog
-        config.write_text(config.read_text().replace("bus_watchdog_ms = 100 ", "bus_watchdog_ms = 1000 "))
-        assert "bus_watchdog_ms = 1000" in config.read_text()
-        code = main(["run", TRAJECTORY, "--config", str(config), "--port", port, "--out", str(out)])
+        code = main(["run", TRAJECTORY, "--config", str(host_config(tmp_path)), "--port", port, "--out", str(out)])
         assert code == 0, capsys.readouterr().err
     finally:
         stop(proc)
