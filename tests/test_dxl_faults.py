@@ -238,5 +238,5 @@ def test_fault_during_a_loop_run_is_recorded_and_the_policy_applied(tmp_path):
                 observers=[overload_at_tick_20])
         assert wait_for(lambda: torques(emu) == [0, 0, 0])
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["stopped_by"].startswith("error: pitch (ID 3): overload")
+    assert summary["stopped_by"].startswith("error: ServoFault: pitch (ID 3): overload")
     assert summary["ticks"] == 20  # the read of tick 21 saw the Alert

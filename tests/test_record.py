@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from quatgimbal.errors import LogFormatError
-from quatgimbal.control.loop import approach_plan
 from quatgimbal.cli.plot import read_run
 from quatgimbal.control.record import RunRecord, columns
 
@@ -17,8 +16,22 @@ def test_columns_follow_the_documented_order():
     assert cols[:5] == ["t", "target_qx", "target_qy", "target_qz", "target_qw"]
     assert cols[5:9] == ["cmd_yaw_rad", "cmd_pitch_rad", "meas_yaw_rad", "meas_pitch_rad"]
     assert cols[9:14] == ["meas_qx", "meas_qy", "meas_qz", "meas_qw", "error_deg"]
-    assert cols[14:] == ["truth_qx", "truth_qy", "truth_qz", "truth_qw"]
+    assert cols[14:18] == ["truth_qx", "truth_qy", "truth_qz", "truth_qw"]
+    assert cols[18:] == ["base_qx", "base_qy", "base_qz", "base_qw", "mode"]
     assert "truth_qx" not in columns(("yaw",), with_truth=False)
+    assert columns(("yaw",), with_truth=False, with_source_t=True)[-1] == "source_t"
+
+
+def test_the_mode_column_is_text_and_reads_back(tmp_path):
+    rec = RunRecord(tmp_path / "r", ("a",), with_truth=False, with_source_t=True)
+    q = (0.0, 0.0, 0.0, 1.0)
+    rec.write(0.0, q, (0.1,), (0.1,), q, 0.5, base_q=(0.0, 0.0, 0.6, 0.8), mode="follow", source_t=12.5)
+    rec.write(0.01, q, (0.1,), (0.1,), q, 0.5, mode="lock", source_t=12.51)
+    rec.close({"stopped_by": "end"})
+    cols = read_run(tmp_path / "r")
+    assert list(cols["mode"]) == ["follow", "lock"]
+    assert cols["base_qz"][0] == 0.6 and cols["base_qw"][1] == 1.0
+    np.testing.assert_allclose(cols["source_t"], [12.5, 12.51])
 
 
 def test_every_row_is_on_disk_before_close(tmp_path):
@@ -55,16 +68,3 @@ def test_error_statistics_skip_the_approach(tmp_path):
 def test_read_run_names_a_folder_without_a_record(tmp_path):
     with pytest.raises(LogFormatError, match="no run.csv"):
         read_run(tmp_path)
-
-
-def test_approach_is_smooth_and_ends_at_the_goal():
-    duration, at = approach_plan([0.0, 1.0], [1.0, 1.0], rate=1.0)
-    assert duration == pytest.approx(15 / 8)
-    ts = np.linspace(0, duration, 2001)
-    pos = np.array([at(t)[0] for t in ts])
-    vel = np.array([at(t)[1] for t in ts])
-    np.testing.assert_allclose(pos[0], [0.0, 1.0])
-    np.testing.assert_allclose(pos[-1], [1.0, 1.0])
-    assert np.abs(vel).max() <= 1.0 + 1e-9          # peak speed is the approach rate
-    assert np.abs(np.diff(pos[:, 0])).max() < 2e-3   # no jump anywhere
-    np.testing.assert_allclose(at(duration + 1)[0], [1.0, 1.0])

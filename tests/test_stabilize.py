@@ -21,7 +21,7 @@ from quatgimbal import quaternion as quat
 from quatgimbal.cli import main
 from quatgimbal.logs import read_log, to_gimbal_base
 from quatgimbal.cli.plot import read_run
-from quatgimbal.control.stabilize import Desired, attenuation_db, deviation_deg, heading
+from quatgimbal.control.stabilize import attenuation_db, deviation_deg, heading
 
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT.parent / "shared" / "data" / "logs"
@@ -119,29 +119,6 @@ def test_base_mode_video(capsys, tmp_path):
 
 
 # ------------------------------------------------------------------------ pieces
-
-
-def test_desired_level_follows_a_heading_step_smoothly():
-    desired = Desired("level", tau=0.3)
-    turned = quat.from_axis_angle(Z, math.radians(90))
-    desired.update(quat.identity(), -1.0, 0.005)
-    headings = []
-    for k in range(400):
-        q, w = desired.update(turned, k * 0.005, 0.005)
-        headings.append(math.degrees(heading(q)))
-        assert tilt_deg(q) < 1e-12 and w[0] == w[1] == 0.0
-    headings = np.array(headings)
-    assert np.all(np.diff(headings) >= -1e-9)  # critically damped: no overshoot
-    assert headings.max() <= 90.0 + 1e-6 and headings[-1] > 89.0
-    assert headings[20] < 45.0  # smoothed, not a jump
-
-
-def test_desired_lock_holds_the_orientation_of_t0():
-    desired = Desired("lock")
-    desired.update(quat.from_axis_angle(Z, 0.3), -0.005, 0.005)
-    q0, _ = desired.update(quat.from_axis_angle(Z, 0.3), 0.0, 0.005)
-    q1, w1 = desired.update(quat.from_axis_angle([1.0, 0.0, 0.0], 0.5), 1.0, 0.005)
-    assert np.array_equal(q0, q1) and not w1.any()
 
 
 @settings(derandomize=True, max_examples=60)

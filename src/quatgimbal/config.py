@@ -27,6 +27,8 @@ from .tables import Table, in_range, one_of, positive, unit_vector  # noqa: F401
 from .servo import SERVO_SPECS, TICKS_PER_TURN
 
 SERVO_MODELS = tuple(SERVO_SPECS)
+#: 1/s: the default jerk limit is this times the acceleration limit (full acceleration in 40 ms)
+JERK_PER_ACCEL = 25.0
 BAUD_RATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
 # Dynamixel factory position P and D gains per model (e-manual control tables).
 DEFAULT_P_GAIN = {model: spec.default_p_gain for model, spec in SERVO_SPECS.items()}
@@ -61,7 +63,8 @@ class ServoConfig:
 @dataclass(frozen=True)
 class JointConfig:
     """One revolute joint: axis (unit, parent frame at zero angles), limits in rad,
-    maximum rate in rad/s and acceleration in rad/s²."""
+    maximum rate in rad/s, acceleration in rad/s² and jerk in rad/s³ (``max_jerk_dps3``;
+    default ``JERK_PER_ACCEL`` × the acceleration limit: full acceleration in 40 ms)."""
 
     name: str
     axis: tuple[float, float, float]
@@ -69,6 +72,11 @@ class JointConfig:
     max_rate: float
     max_accel: float
     servo: ServoConfig
+    max_jerk: float = 0.0
+
+    def __post_init__(self):
+        if not self.max_jerk:
+            object.__setattr__(self, "max_jerk", JERK_PER_ACCEL * self.max_accel)
 
 
 @dataclass(frozen=True)
@@ -116,15 +124,22 @@ class SafetyConfig:
     ``on_exit`` (normal end and Ctrl-C): "hold" keeps torque on at the last pose,
     "torque_off" releases every servo. ``on_fault`` (a servo fault or lost servo):
     "hold_others" keeps the healthy servos holding, "torque_off" releases all.
-    ``limit_policy``: "error" raises ReachabilityError, "clamp" clamps and reports.
-    ``approach_rate`` (rad/s): speed of the smooth move from the present pose to a
-    trajectory's start.
+    ``limit_policy``: what the live modes do with an orientation beyond the joint limits
+    (solved each tick): "error" stops the run with ReachabilityError, "clamp" clamps the
+    joints at their limits and counts the ticks in summary.json (planned trajectories
+    are checked whole before they start). ``approach_rate`` (rad/s): the highest joint
+    rate of the move from the present pose to a trajectory's start, and of ``home`` and
+    ``retract``. ``neutral`` (rad, one per joint; ``neutral_deg``, default all zero):
+    the pose of the ``home`` mode; ``stowed`` (``stowed_deg``, optional): the pose of
+    ``retract``.
     """
 
     on_exit: str = "hold"
     on_fault: str = "torque_off"
     limit_policy: str = "error"
     approach_rate: float = math.radians(60.0)
+    neutral: tuple[float, ...] | None = None
+    stowed: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -179,6 +194,7 @@ def parse(data: dict, path: Path) -> GimbalConfig:
     payload = _payload(top.table("payload", required=False))
     joints = _joints(top, path, backend.kind)
     _check_aim(top, joints, payload)
+    _check_poses(top, safety, joints)
     top.finish()
     return GimbalConfig(path=path, name=name, description=description, joints=joints,
                         payload=payload, backend=backend, safety=safety, source=data)
@@ -229,9 +245,36 @@ def _safety(t: Table | None) -> SafetyConfig:
         on_exit=t.get("on_exit", str, "hold", check=one_of("hold", "torque_off")),
         on_fault=t.get("on_fault", str, "torque_off", check=one_of("hold_others", "torque_off")),
         limit_policy=t.get("limit_policy", str, "error", check=one_of("error", "clamp")),
-        approach_rate=math.radians(t.get("approach_rate_dps", float, 60.0, check=positive)))
+        approach_rate=math.radians(t.get("approach_rate_dps", float, 60.0, check=positive)),
+        neutral=_pose(t, "neutral_deg"), stowed=_pose(t, "stowed_deg"))
     t.finish()
     return cfg
+
+
+def _pose(t: Table, name: str):
+    """An optional list of joint angles in degrees, as radians (checked against the
+    joints in :func:`_check_poses`)."""
+    value = t.get(name, list, None)
+    if value is None:
+        return None
+    if not value or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        t.fail(f"expected a list of joint angles in degrees (one per joint, outer to inner), got {value!r}", name)
+    return tuple(math.radians(float(x)) for x in value)
+
+
+def _check_poses(top: Table, safety: SafetyConfig, joints) -> None:
+    for key, pose in (("neutral_deg", safety.neutral), ("stowed_deg", safety.stowed)):
+        if pose is None:
+            continue
+        where = f"safety.{key}"
+        if len(pose) != len(joints):
+            top.fail(f"expected {len(joints)} angles (one per joint: {', '.join(j.name for j in joints)}), "
+                     f"got {len(pose)}", where)
+        for joint, angle in zip(joints, pose):
+            lo, hi = joint.limits
+            if not lo <= angle <= hi:
+                top.fail(f"{math.degrees(angle):g}° for joint {joint.name!r} is outside its limits "
+                         f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]", where)
 
 
 def _payload(t: Table | None) -> PayloadConfig:
@@ -268,10 +311,12 @@ def _joint(t: Table, kind: str) -> JointConfig:
         t.fail(f"expected a range of at most 720 degrees, got [{lo}, {hi}]", "limits_deg")
     max_rate = t.get("max_rate_dps", float, check=positive)
     max_accel = t.get("max_accel_dps2", float, check=positive)
+    max_jerk = t.get("max_jerk_dps3", float, JERK_PER_ACCEL * max_accel, check=positive)
     servo = _servo(t.table("servo"), kind)
     t.finish()
     return JointConfig(name=name, axis=axis, limits=(math.radians(lo), math.radians(hi)),
-                       max_rate=math.radians(max_rate), max_accel=math.radians(max_accel), servo=servo)
+                       max_rate=math.radians(max_rate), max_accel=math.radians(max_accel), servo=servo,
+                       max_jerk=math.radians(max_jerk))
 
 
 def _servo(t: Table, kind: str) -> ServoConfig:

@@ -18,8 +18,10 @@ from ..errors import QuatgimbalError
 
 EXIT_ERROR = 2
 EXIT_INTERRUPT = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process ended by it
+EXIT_FAULT = 1
 #: the modules of this package that add commands, in --help order
-COMMAND_MODULES = ("demo", "motion", "plot", "servos", "replay")
+COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "replay")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,16 +40,38 @@ def _version() -> str:
 
 
 def main(argv=None) -> int:
+    from ..control.controller import Terminated
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (QuatgimbalError, ValueError) as exc:  # ValueError: the core's input validation
         print(f"quatgimbal: error: {exc}", file=sys.stderr)
+        _stop_errors(exc)
         return EXIT_ERROR
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("\nquatgimbal: interrupted; gimbal stopped, record closed", file=sys.stderr)
+        _stop_errors(exc)
         return EXIT_INTERRUPT
+    except Terminated as exc:
+        print(f"quatgimbal: terminated ({exc}); gimbal stopped, record closed", file=sys.stderr)
+        _stop_errors(exc)
+        return EXIT_TERMINATED
+    except Exception as exc:
+        saved = getattr(exc, "quatgimbal_traceback", None)
+        if saved is None:
+            raise  # not from the control loop: a plain traceback
+        print(f"quatgimbal: error: {type(exc).__name__}: {exc} (a fault: the fault policy was applied; "
+              f"traceback saved to {saved})", file=sys.stderr)
+        _stop_errors(exc)
+        return EXIT_FAULT
+
+
+def _stop_errors(exc: BaseException) -> None:
+    """What failed while the torque policy was applied (the controller attaches it)."""
+    for line in getattr(exc, "quatgimbal_stop_errors", ()):
+        print(f"quatgimbal: error while stopping: {line}", file=sys.stderr)
 
 
 if __name__ == "__main__":

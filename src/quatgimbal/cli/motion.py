@@ -71,11 +71,14 @@ def move(args):
     from .. import trajectory as tr
 
     def build(chain):
-        # Planned from the zero pose's orientation; the loop's approach joins it to the
-        # present pose, so the move itself always starts from rest at q0.
-        q1 = target_from_args(args, chain)
-        q0 = chain.forward(np.zeros(chain.n))
-        return tr.Move(q0, q1, _timing(args, q0, q1))
+        target = target_from_args(args, chain)
+
+        def plan(controller, start):
+            # from the present orientation: a move from 40° to 45° turns 5°, never via zero
+            q0 = chain.forward(start)
+            return tr.Move(q0, target, _timing(args, q0, target))
+
+        return plan
 
     play(build, args, "move")
     return 0

@@ -21,6 +21,11 @@ def print_summary(result) -> None:
         joints = sorted({f"{r['joint']} {r['limit']}" for r in scaling["regions"]})
         rows.append(("slowed down", f"{scaling['original_duration']:.2f} s -> {scaling['duration']:.2f} s "
                                     f"for the joint limits ({', '.join(joints)}; see summary.json)"))
+    print_rows(rows)
+
+
+def print_rows(rows) -> None:
+    """``(key, value)`` rows as an indented two-column table."""
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"  {key:<{width}}  {value}")

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LogFormatError, MissingDependency
-from ..control.record import QUAT
+from ..control.record import QUAT, TEXT_COLUMNS
 
 
 def read_run(folder: Path) -> dict[str, np.ndarray]:
-    """The columns of ``folder/run.csv`` as float arrays keyed by column name."""
+    """The columns of ``folder/run.csv`` as arrays keyed by column name: floats, and text
+    for the text columns (``mode``)."""
     path = Path(folder) / "run.csv"
     if not path.is_file():
         raise LogFormatError(f"{path}: no run.csv here (is {folder} a run folder written by quatgimbal?)")
@@ -23,8 +24,13 @@ def read_run(folder: Path) -> dict[str, np.ndarray]:
         header = next(csv.reader(f), None)
     if not header or header[0] != "t":
         raise LogFormatError(f"{path}: line 1: expected a run.csv header starting with 't'")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return {name: data[:, i] for i, name in enumerate(header)}
+    numeric = [i for i, name in enumerate(header) if name not in TEXT_COLUMNS]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, usecols=numeric)
+    columns = {header[i]: data[:, k] for k, i in enumerate(numeric)}
+    for i, name in enumerate(header):
+        if name in TEXT_COLUMNS:
+            columns[name] = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=1, usecols=[i], dtype=str)
+    return {name: columns[name] for name in header}
 
 
 def plot_run(folder: Path, title: str | None = None) -> Path:

@@ -12,6 +12,7 @@ from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
 from .options import add_run_options
+from .output import print_rows
 from .paths import default_out, project_path
 
 
@@ -118,18 +119,17 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
     then the stabilized run into ``out`` (with a video on ``--video``); prints and returns
     the comparison (also in ``summary.json`` under ``replay.stabilization``)."""
     from ..backends import open_gimbal
-    from ..kinematics import Chain
     from .progress import ProgressBar
 
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: --mode base needs the simulator (the log moves the gimbal's base); this "
                           f"config has backend.kind = {cfg.backend.kind!r}. Use a sim config, e.g. "
                           f"configs/sim-3axis.toml, or --mode payload")
-    chain = Chain.from_config(cfg)
+    n = len(cfg.joints)
     runs = {}
 
     def with_comparison(run: BaseRun) -> dict:
-        stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, chain.n == 2)
+        stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, n == 2)
         return {**extra_summary, "replay": {**extra_summary.get("replay", {}), "stabilization": stabilization}}
 
     recorder = None
@@ -143,15 +143,15 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
                 recorder = VideoRecorder(gimbal, out / "video.mp4")
                 observers.append(recorder)
             try:
-                runs[name] = run_base(gimbal, chain, path, args.rate, stabilize=args.stabilize, hold=hold,
-                                      policy=policy, out=out / "unstabilized" if hold else out, config=cfg,
+                runs[name] = run_base(gimbal, cfg, path, args.rate, stabilize=args.stabilize, hold=hold,
+                                      policy=policy, out=out / "unstabilized" if hold else out,
                                       progress=bar, observers=observers,
                                       extra_summary=extra_summary if hold else with_comparison)
             finally:
                 bar.close()
                 if recorder is not None:
                     recorder.close()
-    result = comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, chain.n == 2)
+    result = comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, n == 2)
     print_comparison(result, runs["stabilized"])
     if recorder is not None:
         print(f"  video: {recorder.path} ({recorder.frames} frames)")
@@ -176,9 +176,7 @@ def print_comparison(c: dict, run: BaseRun) -> None:
     if c["clamped_ticks"] or c["rate_limited_ticks"]:
         rows.append(("joint limits", f"clamped in {c['clamped_ticks']} ticks, rate-limited in "
                                      f"{c['rate_limited_ticks']} of {c['ticks']}"))
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"  {key:<{width}}  {value}")
+    print_rows(rows)
 
 
 def register(sub) -> None:

@@ -3,15 +3,21 @@ goes) and ``summary.json`` (written when the run ends, however it ends).
 
 ``run.csv`` columns, in order:
 
-- ``t``: gimbal time in s from the start of the trajectory (the approach from the present
-  pose to the start is recorded too, at negative times);
-- ``target_qx, target_qy, target_qz, target_qw``: the orientation asked for (base frame);
+Every orientation is in the WORLD frame (the frame the base attitude is given in; on a
+fixed base it is the base frame), as summary.json's ``frame`` says.
+
+- ``t``: gimbal time in s (``run``/``move``/``replay``: from the start of the trajectory,
+  the approach from the present pose at negative times; ``control``: from the start);
+- ``target_qx, target_qy, target_qz, target_qw``: the camera orientation asked for;
 - ``cmd_<joint>_rad``: the joint angles commanded, per joint outer to inner;
 - ``meas_<joint>_rad``: the joint angles the backend measured;
-- ``meas_qx .. meas_qw``: forward kinematics of the measured joints;
+- ``meas_qx .. meas_qw``: base attitude ⊗ forward kinematics of the measured joints;
 - ``error_deg``: the angle between target and measured orientation (3-axis gimbals), or
   between the target and measured forward (camera) axes (2-axis gimbals, which cannot twist);
-- ``truth_qx .. truth_qw``: the payload orientation from the simulator's sensor (sim only).
+- ``truth_qx .. truth_qw``: the payload orientation from the simulator's sensor (sim only);
+- ``base_qx .. base_qw``: the base attitude the controller used (identity on a fixed base);
+- ``mode``: the active mode's name (text: trajectory, follow, lock, ...);
+- ``source_t`` (replays only): the log's time of the tick, so a slowed replay can be aligned.
 
 A ``run.csv`` is itself an orientation log: ``quatgimbal replay runs/demo/run.csv`` plays it.
 """
@@ -26,14 +32,21 @@ from pathlib import Path
 QUAT = ("qx", "qy", "qz", "qw")
 
 
-def columns(joint_names, with_truth: bool) -> list[str]:
+def columns(joint_names, with_truth: bool, with_source_t: bool = False) -> list[str]:
     """The ``run.csv`` header for a gimbal with these joints."""
     cols = ["t"] + [f"target_{c}" for c in QUAT]
     cols += [f"cmd_{j}_rad" for j in joint_names] + [f"meas_{j}_rad" for j in joint_names]
     cols += [f"meas_{c}" for c in QUAT] + ["error_deg"]
     if with_truth:
         cols += [f"truth_{c}" for c in QUAT]
+    cols += [f"base_{c}" for c in QUAT] + ["mode"]
+    if with_source_t:
+        cols += ["source_t"]
     return cols
+
+
+#: columns of run.csv that hold text (every other column is a number)
+TEXT_COLUMNS = ("mode",)
 
 
 @dataclass
@@ -70,6 +83,7 @@ class RunRecord:
     folder: Path
     joint_names: tuple[str, ...]
     with_truth: bool
+    with_source_t: bool = False
     stats: ErrorStats = field(default_factory=ErrorStats)
     ticks: int = 0
 
@@ -77,23 +91,28 @@ class RunRecord:
         self.folder = Path(self.folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.csv_path = self.folder / "run.csv"
-        header = columns(self.joint_names, self.with_truth)
-        self._row = ",".join(["%.10g"] * len(header)) + "\n"
+        header = columns(self.joint_names, self.with_truth, self.with_source_t)
+        self._row = ",".join(["%s" if name in TEXT_COLUMNS else "%.10g" for name in header]) + "\n"
         self._no_truth = [math.nan] * 4
         self._file = self.csv_path.open("w")
         self._file.write(",".join(header) + "\n")
         self._file.flush()
 
-    def write(self, t, target_q, cmd, meas, meas_q, error_deg, truth_q=None, moving=True) -> None:
+    def write(self, t, target_q, cmd, meas, meas_q, error_deg, truth_q=None, moving=True, *, tracked=None,
+              base_q=(0.0, 0.0, 0.0, 1.0), mode="", source_t=math.nan) -> None:
         """Append one tick and flush it to the operating system (a killed process loses
-        nothing already written)."""
+        nothing already written). ``tracked`` (default ``t >= 0``): the tick counts in the
+        error statistics; ``base_q``, ``mode``, ``source_t``: see the module doc."""
         values = [t, *_floats(target_q), *_floats(cmd), *_floats(meas), *_floats(meas_q), error_deg]
         if self.with_truth:
             values += _floats(truth_q) if truth_q is not None else self._no_truth
+        values += [*_floats(base_q), mode]
+        if self.with_source_t:
+            values.append(source_t)
         self._file.write(self._row % tuple(values))
         self._file.flush()
         self.ticks += 1
-        if t >= 0.0:
+        if (t >= 0.0) if tracked is None else tracked:
             self.stats.add(float(error_deg), moving)
 
     def close(self, summary: dict) -> Path:

@@ -1,46 +1,33 @@
 """Base mode: the log moves the simulated gimbal's base, the gimbal keeps the camera steady.
 
-``quatgimbal replay LOG --mode base`` puts the gimbal on the logged vehicle. Each control
-tick (:func:`run_base`):
+``quatgimbal replay LOG --mode base`` puts the gimbal on the logged vehicle, through the
+one control loop (:class:`~quatgimbal.control.controller.Controller`):
 
-1. **the vehicle**: ``SimGimbal.set_base_orientation(q, ω)`` drives the base with the log's
-   attitude ``q`` (world) and rate ``ω`` (base frame, as a gyro on the base reads) from the
-   replay path (the same smooth path as payload mode). Before t = 0 the base turns
-   smoothly from rest (identity) to the log's first attitude while the gimbal already
-   stabilizes, so nothing jumps;
-2. **the IMU**: the controller sees only what a real gimbal sees: ``base_imu()`` —
-   orientation ``q_b`` (base in world) and gyro ``ω_b`` (rad/s, base frame) — and the
+1. **the vehicle**: a :class:`~quatgimbal.control.base_motion.PathBaseMotion` drives the
+   base (``SimGimbal.set_base_orientation``) along the log's smooth replay path (the same
+   path as payload mode); before t = 0 the base turns smoothly from rest (identity) to the
+   log's first attitude while the gimbal already stabilizes, so nothing jumps;
+2. **the IMU**: the controller sees only what a real gimbal sees: the base IMU and the
    joint encoders;
-3. **the desired camera orientation** in the world, ``q_d`` with rate ``ω_d``
-   (:class:`Desired`): ``level`` keeps roll and pitch at zero and follows the base's
-   heading (yaw of its x axis) through a critically damped filter with time constant
-   ``HEADING_TAU``, so heading changes are followed smoothly; ``lock`` holds the level
-   orientation of t = 0 in all three axes;
-4. **the joints**: the camera in the base frame ``q_rel = q_b* ⊗ q_d``, solved with
-   inverse kinematics nearest the last command (``--limits clip``: clamped to the joint
-   limits; ``error``: ReachabilityError), and its rate relative to the base
-   ``ω_rel = R_bᵀ ω_d − ω_b`` (base frame) turned into joint rates
-   ``chain.joint_rates(angles, ω_rel)``: the velocity feed-forward. Position servos take
-   only a goal, so the feed-forward is also applied as a lead: the goal is
-   ``angles + rates · lead`` (``lead`` = ``LEAD_TICKS`` control periods: the goal acts
-   from the next tick on), kept within the angle limits, each joint's step held to its
-   rate limit.
+3. **the mode**: ``level`` is the ``follow`` mode (roll and pitch held level, the heading
+   following the base's with time constant ``HEADING_TAU``); ``lock`` follows the same way
+   until t = 0 and then holds that orientation in all three axes (the ``lock`` mode);
+4. **the joints**: inverse kinematics nearest the last command (``--limits clip``:
+   clamped at the joint limits; ``error``: ReachabilityError stops the run) and the
+   setpoint filter, within every joint's rate, acceleration and jerk limits.
 
-The same base motion is also run with the joints held at zero (``hold=True``), the
-unstabilized case, and the camera's deviation from its desired world orientation is
-compared (:func:`deviation_deg`: the tilt of the camera's z axis from the desired one —
-roll and pitch — for ``level``; the full rotation angle for ``lock``; a 2-axis gimbal,
-which cannot roll about its viewing axis, is judged on pointing: the elevation of its
-viewing axis for ``level``, the angle between viewing axes for ``lock``), measured on the
-simulator's true camera orientation: RMS over t >= 0, and the ratio
-``20·log10(rms_stabilized / rms_unstabilized)`` dB (negative = attenuated).
+The same base motion is also run with the joints held at zero (the unstabilized case),
+and the camera's deviation from its desired world orientation is compared
+(:func:`deviation_deg`: the tilt of the camera's z axis from the desired one — roll and
+pitch — for ``level``; the full rotation angle for ``lock``; a 2-axis gimbal, which cannot
+roll about its viewing axis, is judged on pointing: the elevation of its viewing axis for
+``level``, the angle between viewing axes for ``lock``), measured on the simulator's true
+camera orientation: RMS over t >= 0, and the ratio ``20·log10(rms_stabilized /
+rms_unstabilized)`` dB (negative = attenuated).
 
-The record (``run.csv``) in base mode: ``target_q*`` is the desired camera orientation in
-the WORLD frame; ``meas_q*`` is the camera's world orientation as the controller
-estimates it (base IMU ⊗ forward kinematics of the measured joints); ``truth_q*`` is the
-camera's true world orientation (simulator); ``error_deg`` is :func:`deviation_deg` of
-the truth from the target (the metric is named in ``summary.json``); joint columns as usual.
-The unstabilized run is recorded in ``unstabilized/`` inside the record folder.
+The record (``run.csv``) is in the WORLD frame, as every record; in base mode ``error_deg``
+is :func:`deviation_deg` of the true camera orientation from the target (the metric is
+named in ``summary.json``). The unstabilized run is recorded in ``unstabilized/``.
 """
 
 from __future__ import annotations
@@ -53,17 +40,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import quaternion as quat
-from ..errors import BackendError, ConfigError, QuatgimbalError, ReachabilityError
-from .replay import MAX_JUMP, limit_step
+from ..errors import ConfigError, ReachabilityError
+from .modes.base import Mode, Target
 
-#: s: time constant of the heading follow in ``level`` mode (critically damped)
+#: s: time constant of the heading follow in ``level`` mode (the follow mode's tau_s)
 HEADING_TAU = 0.3
 #: s: shortest smooth move of the base from rest to the log's first attitude
 MIN_APPROACH = 0.5
-#: control periods the joint target is predicted ahead (covers the goal reaching the
-#: servo one tick later and the servo's own lag; chosen from the measurements on the PX4
-#: and Jackal logs in tests/test_stabilize.py)
-LEAD_TICKS = 1.0
 STABILIZE_MODES = ("level", "lock")
 
 
@@ -115,38 +98,6 @@ def metric_name(stabilize: str, pointing: bool = False) -> str:
     return "tilt of the camera z axis (roll/pitch)" if stabilize == "level" else "full rotation angle"
 
 
-class Desired:
-    """The desired camera orientation in the world and its world-frame rate (rad/s).
-
-    ``update(q_base, t, dt)`` each tick: the heading of ``q_base`` followed by a critically
-    damped second-order filter (natural frequency 1 / ``tau``), zero roll and pitch; in
-    ``lock`` mode the orientation reached at t = 0 is then held.
-    """
-
-    def __init__(self, stabilize: str = "level", tau: float = HEADING_TAU):
-        if stabilize not in STABILIZE_MODES:
-            raise ValueError(f"stabilize: expected level or lock, got {stabilize!r}")
-        self.stabilize, self.wn = stabilize, 1.0 / tau
-        self.psi = self.rate = None
-        self.locked = None
-
-    def update(self, q_base, t: float, dt: float):
-        if self.locked is not None:
-            return self.locked, np.zeros(3)
-        psi = heading(q_base)
-        if self.psi is None:
-            self.psi, self.rate = psi, 0.0
-        else:
-            error = math.remainder(psi - self.psi, 2.0 * math.pi)
-            self.rate += (self.wn * self.wn * error - 2.0 * self.wn * self.rate) * dt
-            self.psi += self.rate * dt
-        q = np.array([0.0, 0.0, math.sin(0.5 * self.psi), math.cos(0.5 * self.psi)])
-        if self.stabilize == "lock" and t >= 0.0:
-            self.locked = q
-            return q, np.zeros(3)
-        return q, np.array([0.0, 0.0, self.rate])
-
-
 @dataclass
 class BaseRun:
     """One base-mode run: deviation of the true camera orientation from the desired one
@@ -166,111 +117,110 @@ class BaseRun:
     folder: Path | None
 
 
-def approach_move(base_path, approach_rate: float):
-    """The base's smooth move from rest (identity) to the path's first attitude."""
-    from ..trajectory import Move, min_jerk, min_jerk_duration
-
-    q0 = base_path.at(0.0)[0]
-    angle = float(quat.angle_between(quat.identity(), q0))
-    return Move(quat.identity(), q0, min_jerk(max(MIN_APPROACH, min_jerk_duration(angle, approach_rate))))
-
-
-def run_base(gimbal, chain, base_path, rate_hz: float = 200.0, *, stabilize: str = "level", hold: bool = False,
-             policy: str = "clip", lead: float | None = None, out=None, config=None, progress=None,
-             observers=(), extra_summary=None) -> BaseRun:
+def run_base(gimbal, config, base_path, rate_hz: float = 200.0, *, stabilize: str = "level", hold: bool = False,
+             policy: str = "clip", out=None, progress=None, observers=(), tick_observers=(),
+             extra_summary=None) -> BaseRun:
     """Drive ``gimbal``'s base along ``base_path`` (a trajectory of the vehicle's attitude
     in the world) and stabilize the camera (see the module doc); ``hold=True`` keeps the
-    joints at zero instead (the unstabilized case). ``lead`` (s) defaults to
-    ``LEAD_TICKS / rate_hz``. ``out``: record folder (None: no record); ``extra_summary``:
-    a dict merged into its summary.json, or a function of the finished :class:`BaseRun`
-    returning one."""
-    from .loop import MISSED_FRACTION, RunResult, run_summary
-    from .record import RunRecord
+    joints at zero instead (the unstabilized case). ``out``: record folder (None: no
+    record); ``observers``: ``f(t, state, cmd)`` each tick (a video recorder),
+    ``tick_observers``: ``f(TickData)``; ``extra_summary``: a dict merged into its
+    summary.json, or a function of the finished :class:`BaseRun` returning one."""
+    from .base_motion import PathBaseMotion, lead_in_for
+    from .controller import Controller
+    from .modes import FollowMode, LockMode
 
     if policy not in ("clip", "error"):
         raise ConfigError(f"--limits {policy}: base mode cannot slow down or scale the vehicle's motion; "
                           f"use --limits clip or --limits error")
-    period = 1.0 / rate_hz
-    lead = LEAD_TICKS * period if lead is None else float(lead)
-    approach_rate = config.safety.approach_rate if config is not None else math.radians(60.0)
-    approach = approach_move(base_path, approach_rate)
-    desired = Desired(stabilize)
-    joint_command = _JointCommand(chain, period, lead, policy)
-    forward = tuple(chain.forward_axis.tolist()) if chain.n == 2 else None
-    record = RunRecord(Path(out), tuple(chain.names), with_truth=True) if out is not None else None
-    zeros = np.zeros(chain.n)
-    sum_sq = max_dev = 0.0
-    count = ticks = missed = clamped = limited = 0
-    stopped_by = "end"
+    if stabilize not in STABILIZE_MODES:
+        raise ConfigError(f"--stabilize {stabilize}: expected level or lock")
+    lead_in = lead_in_for(base_path, config.safety.approach_rate, MIN_APPROACH)
+    motion = PathBaseMotion(base_path, lead_in)
+    n = len(config.joints)
+    forward = tuple(config.payload.forward) if n == 2 else None
+    stats = _Deviation(stabilize, forward, lead_in)
+    watchers = [stats] + [lambda d, f=f: f(d.t, d.state, d.command) for f in observers] + list(tick_observers)
     wall_start = time.perf_counter()
-    t0 = gimbal.now() + approach.duration
-    tick = gimbal.now()
-    end = t0 + base_path.duration
-    last = np.asarray(gimbal.read().positions, dtype=float)
+
+    def summary_of(result) -> dict:
+        run = stats.run(result, wall_start, base_path.duration, out)
+        extra = extra_summary(run) if callable(extra_summary) else dict(extra_summary or {})
+        return {"base_mode": {"stabilize": "off (joints held at zero)" if hold else stabilize,
+                              "deviation": _deviation_dict(run, stabilize, forward is not None),
+                              "clamped_ticks": run.clamped_ticks, "rate_limited_ticks": run.rate_limited_ticks,
+                              "columns": COLUMNS_NOTE}, **extra}
+
+    first = _Unstabilized(n, stabilize == "lock", lead_in) if hold else FollowMode(tau_s=HEADING_TAU)
+    controller = Controller(gimbal, config, rate_hz, out=out, base_motion=motion, observers=watchers,
+                            mode=first, extra_summary=summary_of)
+    controller.limit_policy = "clamp" if policy == "clip" else "error"
+    controller.error_of = stats.error
+    controller.set_time_origin(lead_in)
+    if stabilize == "lock" and not hold:
+        controller.schedule(lead_in, LockMode())
+    if progress is not None:
+        controller.progress = lambda elapsed, total: progress(elapsed - lead_in, base_path.duration)
     try:
-        gimbal.torque(True)
-        while tick <= end + 1e-9:
-            t = tick - t0
-            q_v, w_v, _ = approach.at(t + approach.duration) if t < 0.0 else base_path.at(t)
-            gimbal.wait_until(tick)
-            if gimbal.now() - tick > MISSED_FRACTION * period:
-                missed += 1
-            gimbal.set_base_orientation(q_v, quat.rotate(quat.conjugate(q_v), w_v))
-            state = gimbal.read()
-            imu = gimbal.base_imu()
-            q_d, w_d = desired.update(imu.q, t, period)
-            if hold:
-                cmd, rates = zeros, zeros
-            else:
-                try:
-                    cmd, rates, was_clamped, was_limited = joint_command(imu, q_d, w_d, last)
-                except ReachabilityError as exc:
-                    raise ReachabilityError(f"--limits error: at t = {t:.3f} s the camera cannot be held "
-                                            f"{stabilize}: {exc.args[0].split('. Command')[0]}; use --limits clip "
-                                            f"to clamp the joints at their limits") from None
-                clamped += was_clamped
-                limited += was_limited
-            gimbal.command(cmd, rates)
-            last = cmd
-            truth = state.truth_q
-            dev = deviation_deg(truth, q_d, stabilize, forward)
-            if record is not None:
-                meas_q = quat.multiply(imu.q, chain.forward(state.positions))
-                record.write(t, q_d, cmd, state.positions, meas_q, dev, truth, moving=0.0 <= t <= base_path.duration)
-            if t >= 0.0:
-                sum_sq += dev * dev
-                max_dev = max(max_dev, dev)
-                count += 1
-            for observer in observers:
-                observer(t, state, cmd)
-            ticks += 1
-            if progress is not None:
-                progress(t, base_path.duration)
-            tick += period
-    except KeyboardInterrupt:
-        stopped_by = "interrupt"
-        raise
-    except QuatgimbalError as exc:
-        stopped_by = f"error: {exc}"
-        raise
-    finally:
-        _hold(gimbal)
-        run = BaseRun(rms_deg=math.sqrt(sum_sq / count) if count else math.nan, max_deg=max_dev, samples=count,
-                      ticks=ticks, missed_ticks=missed, clamped_ticks=clamped, rate_limited_ticks=limited,
-                      duration=base_path.duration, wall_time=time.perf_counter() - wall_start,
-                      stopped_by=stopped_by, folder=Path(out) if out is not None else None)
-        if record is not None:
-            result = RunResult(folder=run.folder, ticks=ticks, missed_ticks=missed, duration=run.duration,
-                               stopped_by=stopped_by, wall_time=run.wall_time)
-            summary = run_summary(result, config, rate_hz, None)
-            deviation = _deviation_dict(run, stabilize, forward is not None)
-            summary["base_mode"] = {"stabilize": "off (joints held at zero)" if hold else stabilize,
-                                    "lead_s": lead, "deviation": deviation,
-                                    "clamped_ticks": clamped, "rate_limited_ticks": limited,
-                                    "columns": COLUMNS_NOTE}
-            summary.update((extra_summary(run) if callable(extra_summary) else extra_summary) or {})
-            record.close(summary)
-    return run
+        result = controller.run_for(motion.duration)
+    except ReachabilityError as exc:
+        raise ReachabilityError(f"--limits error: the camera cannot be held {stabilize}: "
+                                f"{exc.args[0].split('. Command')[0]}; use --limits clip to clamp the joints "
+                                f"at their limits") from None
+    return stats.run(result, wall_start, base_path.duration, out)
+
+
+class _Unstabilized(Mode):
+    """The joints held at zero while the target is what the stabilizing run asks for
+    (the heading followed; with ``lock``, frozen from ``lock_at`` elapsed s on)."""
+
+    name, frame = "hold", "world"
+
+    def __init__(self, n: int, lock: bool, lock_at: float):
+        super().__init__()
+        from .modes import FollowMode
+
+        self.zeros, self.lock, self.lock_at = np.zeros(n), lock, lock_at
+        self.follow = FollowMode(tau_s=HEADING_TAU)
+        self.locked = None
+
+    def start(self, tick, previous) -> None:
+        self.follow.start(tick, previous)
+
+    def update(self, tick) -> Target:
+        q = self.follow.update(tick).q
+        if self.lock and tick.elapsed >= self.lock_at - 1e-9:
+            self.locked = q if self.locked is None else self.locked
+            q = self.locked
+        return Target(joints=self.zeros, record_q=q, record_frame="world", status="joints held at zero")
+
+
+class _Deviation:
+    """The deviation of the true camera from the target over t >= 0 (an observer), also
+    the record's ``error_deg`` in base mode."""
+
+    def __init__(self, stabilize: str, forward, lead_in: float):
+        self.stabilize, self.forward, self.lead_in = stabilize, forward, lead_in
+        self.sum_sq = self.max = 0.0
+        self.count = 0
+        self.truth = None
+
+    def error(self, target_q, meas_q, truth_q=None) -> float:
+        return deviation_deg(truth_q, target_q, self.stabilize, self.forward)
+
+    def __call__(self, data) -> None:
+        if data.t >= 0.0:
+            dev = deviation_deg(data.state.truth_q, data.target_q, self.stabilize, self.forward)
+            self.sum_sq += dev * dev
+            self.max = max(self.max, dev)
+            self.count += 1
+
+    def run(self, result, wall_start: float, duration: float, out) -> BaseRun:
+        return BaseRun(rms_deg=math.sqrt(self.sum_sq / self.count) if self.count else math.nan, max_deg=self.max,
+                       samples=self.count, ticks=result.ticks, missed_ticks=result.missed_ticks,
+                       clamped_ticks=result.clamped_ticks, rate_limited_ticks=result.limited_ticks,
+                       duration=duration, wall_time=time.perf_counter() - wall_start, stopped_by=result.stopped_by,
+                       folder=Path(out) if out is not None else None)
 
 
 COLUMNS_NOTE = ("base mode: target_q = desired camera orientation (world); meas_q = base IMU x forward kinematics "
@@ -281,42 +231,6 @@ COLUMNS_NOTE = ("base mode: target_q = desired camera orientation (world); meas_
 def _deviation_dict(run: BaseRun, stabilize: str, pointing: bool) -> dict:
     return {"metric": metric_name(stabilize, pointing), "rms_deg": run.rms_deg, "max_deg": run.max_deg,
             "samples": run.samples}
-
-
-class _JointCommand:
-    """Step 4 of the module doc: joint goals and rates holding the camera at ``q_d`` on a
-    base read by the IMU, nearest the last goal, within the limits."""
-
-    def __init__(self, chain, period: float, lead: float, policy: str):
-        self.chain, self.lead, self.clamp, self.max_jump = chain, lead, policy == "clip", MAX_JUMP
-        self.lo, self.hi = chain.limits[:, 0].copy(), chain.limits[:, 1].copy()
-        self.vmax = np.asarray(chain.max_rates, dtype=float)
-        self.step = self.vmax * period
-
-    def __call__(self, imu, q_d, w_d, last):
-        """(goal angles, rates, clamped?, rate-limited?)."""
-        chain = self.chain
-        base_inv = quat.conjugate(imu.q)
-        q_rel = quat.multiply(base_inv, q_d)
-        w_rel = quat.rotate(base_inv, w_d) - imu.gyro
-        if self.clamp:
-            angles, report = chain.inverse(q_rel, near=last, policy="clamp", max_jump=self.max_jump)
-            clamped = bool(report)
-        else:
-            angles = chain.inverse(q_rel, near=last, max_jump=self.max_jump)
-            clamped = False
-        rates = np.minimum(np.maximum(chain.joint_rates(angles, w_rel, least_squares=True), -self.vmax), self.vmax)
-        goal = np.minimum(np.maximum(angles + rates * self.lead, self.lo), self.hi)
-        goal, limited = limit_step(last, goal, self.step)
-        return goal, rates, clamped, bool(limited.any())
-
-
-def _hold(gimbal) -> None:
-    """Hold the present pose (the gimbal's close() applies the config's exit policy)."""
-    try:
-        gimbal.command(gimbal.read().positions)
-    except (BackendError, QuatgimbalError):
-        pass
 
 
 def attenuation_db(rms_stabilized: float, rms_unstabilized: float) -> float:

@@ -1,0 +1,599 @@
+"""The live controller: one control loop, a mode that can change at any tick.
+
+Each tick (period ``1 / rate_hz`` of the gimbal's own clock):
+
+1. commands that arrived since the last tick are applied (``set_mode`` from any thread,
+   a script's timed commands); a base motion, where one is given, moves the simulator's
+   base;
+2. the joints are read, and the base attitude where the backend knows it (the
+   simulator's base IMU, or an ``attitude`` source such as an autopilot);
+3. the active mode gives its target: a camera orientation (world or base frame) and
+   rate, or joint angles;
+4. an orientation is solved with inverse kinematics nearest the last command
+   (``[safety] limit_policy``: "error" stops the run with ReachabilityError, "clamp"
+   clamps at the limits and counts the ticks); the joint rates follow from the camera's
+   rate relative to the base;
+5. the online setpoint filter (:mod:`.setpoint`) moves toward that target within every
+   joint's angle, rate, acceleration and jerk limits; planned samples (the trajectory
+   mode) pass as they are;
+6. the setpoint is commanded (one period ahead: the servo reaches it during the tick),
+   the record gets a row and the observers are called with the tick's data.
+
+However the loop stops (the end, a mode that ends the run, Ctrl-C, SIGTERM or SIGHUP,
+any exception) the torque policy is applied (``on_exit``, or ``on_fault`` after an
+exception), errors while stopping are collected rather than swallowed, and the record
+is closed with ``summary.json``. The controller sees only the ``Gimbal`` interface.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .. import quaternion as quat
+from ..errors import ConfigError, QuatgimbalError, ReachabilityError
+from ..gimbal import Gimbal
+from .modes.base import Mode, Target, Tick
+from .setpoint import SetpointFilter
+from .summary import RunResult, TrackingError, jsonable_report, run_summary
+
+MISSED_FRACTION = 0.5  # a tick that starts later than half a period is a missed deadline
+#: rad: the largest joint step inverse kinematics may take between ticks before a forced
+#: branch switch counts as a jump (see Chain.inverse)
+MAX_JUMP = 0.5
+#: mode names that work without a base attitude, for the error message
+BASE_FRAME_MODES = "trajectory, home, retract, rate and look_at with frame = \"base\""
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP arrived: stop like Ctrl-C (``stopped_by: "terminated"``)."""
+
+
+@dataclass
+class TickData:
+    """What the observers get every tick (angles rad, orientations x, y, z, w, world frame).
+
+    ``t`` the record's time (s), ``elapsed`` s since the run started, ``mode`` the active
+    mode's name, ``target_q`` the orientation asked for, ``command`` the joint setpoint
+    and ``command_rates``, ``state`` the ``JointState`` read, ``meas_q`` the measured
+    camera orientation, ``base_q`` the base attitude used (identity on a fixed base),
+    ``status`` the mode's status."""
+
+    t: float
+    elapsed: float
+    mode: str
+    target_q: np.ndarray
+    command: np.ndarray
+    command_rates: np.ndarray
+    state: object
+    meas_q: np.ndarray
+    base_q: np.ndarray
+    status: str
+
+
+class Controller:
+    """Drives ``gimbal`` (config ``config``) at ``rate_hz`` with one mode at a time.
+
+    ``out``: record folder (None: no record). ``base_motion``: an object with
+    ``at(elapsed) -> (q, omega)`` moving the simulator's base (``set_base_orientation``).
+    ``attitude``: a function returning ``(q, gyro)`` of the base (world, rad/s base
+    frame) or None; default: the backend's ``base_imu`` where it has one. ``observers``:
+    callables ``f(TickData)`` called every tick. ``on_exit`` / ``on_fault`` override
+    ``config.safety``. ``extra_summary``: merged into summary.json (a dict, or a function
+    of the :class:`RunResult` returning one). ``progress``:
+    ``f(elapsed, total)`` each tick (total may be None). ``mode``: the first mode
+    (default: hold the present pose).
+
+    Thread safety: :meth:`set_mode` and :meth:`stop` may be called from any thread while
+    :meth:`run_for` / :meth:`run_until` runs; they take effect at the next tick.
+    """
+
+    def __init__(self, gimbal, config, rate_hz: float = 200.0, *, out=None, chain=None, base_motion=None,
+                 attitude=None, observers: Sequence[Callable] = (), on_exit: str | None = None,
+                 on_fault: str | None = None, extra_summary: dict | None = None, progress=None,
+                 mode: Mode | None = None, record_source_t: bool = False):
+        from ..kinematics import Chain
+
+        if not rate_hz > 0:
+            raise ConfigError(f"rate_hz: expected a positive control rate in Hz, got {rate_hz!r}")
+        self.gimbal, self.config, self.rate_hz = gimbal, config, float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.chain = chain if chain is not None else Chain.from_config(config)
+        safety = config.safety
+        self.on_exit = on_exit or safety.on_exit
+        self.on_fault = on_fault or safety.on_fault
+        self.limit_policy = safety.limit_policy
+        self.approach_rate = safety.approach_rate
+        n = self.chain.n
+        self.neutral = np.asarray(safety.neutral if safety.neutral is not None else np.zeros(n), float)
+        self._stowed = None if safety.stowed is None else np.asarray(safety.stowed, float)
+        joints = config.joints
+        self.filter = SetpointFilter(n, self.dt, self.chain.limits, [j.max_rate for j in joints],
+                                     [j.max_accel for j in joints], [j.max_jerk for j in joints])
+        self.out = Path(out) if out is not None else None
+        self.base_motion = base_motion
+        if base_motion is not None and type(gimbal).set_base_orientation is Gimbal.set_base_orientation:
+            raise ConfigError(f"{config.path}: a base motion needs the simulator (it moves the gimbal's base); "
+                              f"this config has backend.kind = {config.backend.kind!r}")
+        if attitude is None and gimbal.base_imu() is not None:
+            attitude = _imu_attitude(gimbal)
+        self.attitude = attitude
+        self.observers = list(observers)
+        self.extra_summary = extra_summary if callable(extra_summary) else dict(extra_summary or {})
+        self.progress = progress
+        self.record_source_t = record_source_t
+        self._lock = threading.Lock()
+        self._pending: list[Mode] = []
+        self._schedule: list[tuple[float, Mode]] = []
+        self._stop_requested = False
+        self.mode: Mode | None = None
+        self._modes: list[Mode] = []
+        self._mode_starts: list[float] = []
+        self.error_of = TrackingError(self.chain)
+        if mode is not None:
+            self.set_mode(mode)
+        self._origin_shift = 0.0
+        self.filter_finished = False
+        self.on_track = False
+        self.clamped_ticks = 0
+        self.limited_ticks = 0
+        self.elapsed = 0.0
+        self._started = False
+        self._goal_rates = None
+
+    # ------------------------------------------------------------------ commands
+    @property
+    def stowed(self) -> np.ndarray:
+        if self._stowed is None:
+            raise ConfigError(f"{self.config.path}: mode 'retract' needs a stowed pose: add stowed_deg = [...] "
+                              f"(one angle per joint) to the [safety] table")
+        return self._stowed
+
+    @property
+    def has_attitude(self) -> bool:
+        return self.attitude is not None
+
+    def check_mode(self, mode: Mode) -> None:
+        """Raise ConfigError when ``mode`` cannot run on this gimbal (see the module doc)."""
+        if not isinstance(mode, Mode):
+            raise TypeError(f"set_mode: expected a mode object (quatgimbal.control.modes), got {mode!r}")
+        if mode.frame == "world" and not self.has_attitude:
+            raise ConfigError(f"mode {mode.name!r} (frame \"world\") needs the base attitude, and this backend "
+                              f"({self.config.backend.kind}) has none; modes that work here: {BASE_FRAME_MODES}")
+        if mode.name == "retract":
+            self.stowed  # noqa: B018 - raises when the config has no stowed pose
+
+    def set_mode(self, mode: Mode) -> None:
+        """Switch to ``mode`` at the next tick (any thread). Raises ConfigError now when the
+        mode cannot run here (e.g. a world-frame mode without a base attitude)."""
+        self.check_mode(mode)
+        with self._lock:
+            self._pending.append(mode)
+
+    def schedule(self, elapsed: float, mode: Mode) -> None:
+        """Switch to ``mode`` at the first tick at or after ``elapsed`` s from the start."""
+        self.check_mode(mode)
+        with self._lock:
+            self._schedule.append((float(elapsed), mode))
+            self._schedule.sort(key=lambda item: item[0])
+
+    def stop(self) -> None:
+        """End the run after the present tick (any thread); stopped_by "end"."""
+        with self._lock:
+            self._stop_requested = True
+
+    @property
+    def modes_log(self) -> list[dict]:
+        """Every mode the run went through: its start (elapsed s) and parameters."""
+        return [{"elapsed_s": t, **m.describe()} for t, m in zip(self._mode_starts, self._modes)]
+
+    @property
+    def time_origin(self) -> float:
+        """Elapsed time (s) at which the record's ``t`` is 0."""
+        return self._origin_shift
+
+    def set_time_origin(self, elapsed: float) -> None:
+        """The record's ``t`` = 0 at this elapsed time (a trajectory's start)."""
+        self._origin_shift = float(elapsed)
+
+    # ------------------------------------------------------------------ running
+    def run_for(self, seconds: float) -> RunResult:
+        """Run for ``seconds`` of gimbal time (or until a mode ends the run)."""
+        end = float(seconds)
+        return self._run(lambda c: c.elapsed >= end - 1e-9, total=end)
+
+    def run_until(self, predicate: Callable[["Controller"], bool], timeout: float | None = None) -> RunResult:
+        """Run until ``predicate(controller)`` is true after a tick (e.g.
+        ``lambda c: c.mode.done``), or ``timeout`` s of gimbal time."""
+        if timeout is None:
+            return self._run(predicate, total=None)
+        return self._run(lambda c: c.elapsed >= timeout - 1e-9 or predicate(c), total=timeout)
+
+    def _run(self, finished, total) -> RunResult:
+        if self._started:
+            raise RuntimeError("a Controller runs once; make a new one for the next run")
+        self._started = True
+        from .record import RunRecord
+
+        gimbal, chain = self.gimbal, self.chain
+        record = None
+        if self.out is not None:
+            record = RunRecord(self.out, tuple(chain.names), with_truth=getattr(gimbal, "has_truth", False),
+                               with_source_t=self.record_source_t)
+        self.record = record
+        ticks = missed = 0
+        stopped_by = "end"
+        stop_errors: list[str] = []
+        traceback_path = None
+        wall_start = time.perf_counter()
+        fault = None
+        with _signals_as_exceptions():
+            try:
+                state = gimbal.read()
+                self.filter.reset(np.asarray(state.positions, float))
+                if self.mode is None and not self._pending and not self._schedule:
+                    from .modes.poses import PoseMode
+
+                    self._pending.append(PoseMode(np.asarray(state.positions, float)))
+                # the first mode starts (a trajectory is planned) before the clock does
+                self._apply_commands()
+                if self.base_motion is not None:
+                    gimbal.set_base_orientation(*self.base_motion.at(0.0))
+                self._observe()
+                gimbal.torque(True)
+                start = gimbal.now()
+                i = 0
+                while True:
+                    tick_time = start + i * self.dt
+                    gimbal.wait_until(tick_time)
+                    late = gimbal.now() - tick_time
+                    if late > MISSED_FRACTION * self.dt:
+                        missed += 1
+                        if late > self.dt:  # skip the ticks whose time has passed
+                            skipped = int(late / self.dt)
+                            missed += skipped
+                            i += skipped
+                    self.elapsed = i * self.dt
+                    if self._tick(record):
+                        ticks += 1
+                        break
+                    ticks += 1
+                    if self.progress is not None:
+                        self.progress(self.elapsed, total)
+                    if self._stop_requested or finished(self):
+                        break
+                    i += 1
+                if self.mode is not None and self.mode.ends_run and self.mode.done:
+                    stopped_by = "retracted"
+            except KeyboardInterrupt:
+                stopped_by = fault = "interrupt"
+            except Terminated:
+                stopped_by = fault = "terminated"
+            except Exception as exc:  # any exception in the loop is a fault
+                stopped_by = f"error: {type(exc).__name__}: {exc}"
+                fault = exc
+                traceback_path = None if isinstance(exc, QuatgimbalError) else self._save_traceback(exc)
+            finally:
+                with _signals_deferred():
+                    policy = self.on_fault if isinstance(fault, Exception) else self.on_exit
+                    stop_errors = _stop(gimbal, policy, fault if isinstance(fault, Exception) else None)
+                    result = RunResult(folder=self.out, ticks=ticks, missed_ticks=missed, duration=self.elapsed,
+                                       stopped_by=stopped_by, wall_time=time.perf_counter() - wall_start,
+                                       stop_errors=stop_errors, traceback_path=traceback_path,
+                                       modes=self.modes_log, clamped_ticks=self.clamped_ticks,
+                                       limited_ticks=self.limited_ticks,
+                                       time_scaling=self._time_scaling())
+                    if record is not None:
+                        record.close(self.summary(result))
+                        result.error = record.stats.as_dict()
+        self.result = result
+        if fault is None:
+            return result
+        if isinstance(fault, str):
+            fault = KeyboardInterrupt() if fault == "interrupt" else Terminated("SIGTERM or SIGHUP")
+        # for the CLI's one line: where the traceback is, what failed while stopping
+        fault.quatgimbal_stop_errors = stop_errors
+        if traceback_path is not None:
+            fault.quatgimbal_traceback = traceback_path
+        raise fault
+
+    def _tick(self, record) -> bool:
+        """One tick; True when the active mode ended the run."""
+        gimbal, chain = self.gimbal, self.chain
+        self._apply_commands()
+        if self.base_motion is not None:
+            q_v, w_v = self.base_motion.at(self.elapsed)
+            gimbal.set_base_orientation(q_v, w_v)
+        tick = self._observe()
+        state, mode = tick.state, self.mode
+        target = mode.update(tick)
+        cmd, rates = self._setpoint(target, tick)
+        gimbal.command(cmd, rates)
+        self._record(record, tick, target, cmd, rates, state, mode)
+        return mode.ends_run and mode.done
+
+    def _observe(self) -> Tick:
+        """Read the joints and the attitude; start the active mode if it is new."""
+        chain = self.chain
+        state = self.gimbal.read()
+        if self.attitude is not None:
+            base_q, base_gyro = self.attitude()
+        else:
+            base_q, base_gyro = None, None
+        setpoint = self.filter.position
+        camera = chain.forward(setpoint)
+        if base_q is not None:
+            camera = quat.multiply(base_q, camera)
+        tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, setpoint, camera, self)
+        self._last_tick = tick
+        mode = self.mode
+        if mode is not None and not mode._started:
+            mode.start(tick, self._previous)  # a trajectory plans here
+            mode._started = True
+        return tick
+
+    def _apply_commands(self) -> None:
+        with self._lock:
+            due = [m for t, m in self._schedule if t <= self.elapsed + 1e-9]
+            if due:
+                self._schedule = self._schedule[len(due):]
+            pending = due + self._pending
+            self._pending = []
+        for mode in pending:  # only the last one runs; the others are logged as skipped
+            self._previous = self.mode
+            self.mode = mode
+            mode._started = False
+            self._modes.append(mode)
+            self._mode_starts.append(self.elapsed)
+            self.on_track = False
+
+    _previous = None
+
+    def _setpoint(self, target: Target, tick: Tick):
+        f = self.filter
+        if target.exact:
+            f.follow(target.joints, target.rates, target.accels)
+            self.filter_finished = True
+            self._goal_rates = None
+            return np.asarray(target.joints, float), np.asarray(target.rates, float)
+        if target.track:
+            self._goal_rates = None
+            if target.lock_to is not None and f.can_jump_to(*target.lock_to):
+                self.on_track = True  # the samples are within reach: exact from here on
+                f.follow(target.lock_to[0], target.lock_to[1], np.zeros(self.chain.n))
+                return np.asarray(target.lock_to[0], float), np.asarray(target.lock_to[1], float)
+            zeros = np.zeros(self.chain.n)
+            p, v, _ = f.track(target.joints, target.rates if target.rates is not None else zeros,
+                              target.accels if target.accels is not None else zeros)
+        elif target.joints is not None:
+            self._goal_rates = None
+            p, v, _ = f.step(target.joints, target.rates, synchronize=target.synchronize, max_rate=target.max_rate)
+        else:
+            goal, goal_rates = self.solve(target.q, target.omega, target.frame, tick)
+            if goal_rates is None:
+                goal_rates = np.zeros(self.chain.n)
+            # the target's acceleration from its rate's change (zero at a mode's first tick)
+            previous, self._goal_rates = self._goal_rates, goal_rates
+            accels = (goal_rates - previous) * self.rate_hz if previous is not None else np.zeros(self.chain.n)
+            p, v, _ = f.track(goal, goal_rates, accels)
+        self.filter_finished = f.finished
+        if f.clamped:
+            self.clamped_ticks += 1
+        return np.array(p), np.array(v)
+
+    def to_base(self, q, omega, frame: str, tick: Tick):
+        """An orientation and rate in ``frame`` as the camera's in the base frame."""
+        if frame == "base":
+            return q, omega
+        inv = quat.conjugate(tick.base_q)
+        q_rel = quat.multiply(inv, q)
+        w_rel = None if omega is None else quat.rotate(inv, omega) - tick.base_gyro
+        return q_rel, w_rel
+
+    def solve(self, q, omega, frame: str, tick: Tick):
+        """Joint target (rad) and rates (rad/s) for the camera at ``q`` turning at ``omega``."""
+        chain = self.chain
+        q_rel, w_rel = self.to_base(q, omega, frame, tick)
+        if self.limit_policy == "clamp":
+            angles, report = chain.inverse(q_rel, near=tick.setpoint, policy="clamp", max_jump=MAX_JUMP)
+            if report:
+                self.clamped_ticks += 1
+        else:
+            angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
+        rates = None if w_rel is None else chain.joint_rates(angles, w_rel, least_squares=True)
+        return angles, rates
+
+    def limit_in_the_way(self, q, frame: str) -> str | None:
+        """The name of the joint whose limit keeps the camera from ``q`` (in ``frame``,
+        from the present setpoint), or None when it is reachable."""
+        tick = self._last_tick
+        q_rel, _ = self.to_base(q, None, frame, tick)
+        try:
+            _, report = self.chain.inverse(q_rel, near=tick.setpoint, policy="clamp", max_jump=MAX_JUMP)
+        except ReachabilityError as exc:
+            return str(exc).split(":")[0]
+        if report:
+            return report.names[0] if report.names else "workspace"
+        return None
+
+    @property
+    def rate_change(self) -> float:
+        """rad/s²: how fast the rate mode changes its rates (half the lowest acceleration limit)."""
+        return 0.5 * float(np.min(self.filter.amax))
+
+    def move_duration(self, angle: float, shortest: float = 0.5) -> float:
+        """s: the shortest min-jerk move of ``angle`` (rad) whose peak rate (1.875 θ/T),
+        acceleration (5.774 θ/T²) and jerk (60 θ/T³) stay within every joint's limits
+        (a joint turns about as far as the camera near the zero pose), at least ``shortest``."""
+        f = self.filter
+        vmax, amax, jmax = float(np.min(f.vmax)), float(np.min(f.amax)), float(np.min(f.jmax))
+        return max(shortest, 1.875 * angle / vmax, math.sqrt(5.774 * angle / amax), (60.0 * angle / jmax) ** (1 / 3))
+
+    def stopping_time(self, rates) -> float:
+        """s: about how long the slowest joint takes to stop from the largest of ``rates``
+        (rad/s) with its acceleration and jerk limits (used to brake ahead of a limit)."""
+        speed = max(abs(r) for r in rates)
+        f = self.filter
+        amax, jmax = float(np.min(f.amax)), float(np.min(f.jmax))
+        return speed / amax + amax / jmax + 2.0 * self.dt
+
+    def plan_approach(self, start, goal, goal_rates, goal_accels) -> list:
+        """The setpoints from the present filter state to ``goal`` (rad) arriving with
+        ``goal_rates`` and ``goal_accels`` (all joints together, at most the approach
+        rate), one per tick, the last one equal to the goal; empty when already there."""
+        p, v, a = self.filter.state
+        goal, goal_rates, goal_accels = (np.asarray(x, float) for x in (goal, goal_rates, goal_accels))
+        if (np.abs(p - goal).max() < 1e-12 and np.abs(v - goal_rates).max() < 1e-12
+                and np.abs(a - goal_accels).max() < 1e-12):
+            return []
+        f = self.filter.copy()
+        # at most the approach rate, or the start's own rate when the trajectory starts faster
+        max_rate = max(self.approach_rate, float(np.abs(goal_rates).max()) / 0.9)
+        samples = []
+        limit = int(60.0 * self.rate_hz)
+        while len(samples) < limit:
+            sp = f.step(goal, goal_rates, synchronize=True, max_rate=max_rate, accels=goal_accels)
+            samples.append(tuple(np.array(x) for x in sp))
+            if f.finished:
+                break
+        else:
+            raise ReachabilityError("the approach to the trajectory's start did not converge within 60 s")
+        samples[-1] = (goal, goal_rates, goal_accels)
+        return samples
+
+    # ------------------------------------------------------------------ record
+    _last_tick = None
+
+    def _record(self, record, tick: Tick, target: Target, cmd, rates, state, mode) -> None:
+        chain = self.chain
+        base_q = tick.base_q if tick.base_q is not None else _IDENTITY
+        if target.record_q is not None:
+            target_q = target.record_q
+            if target.record_frame == "base" and tick.base_q is not None:
+                target_q = quat.multiply(base_q, target_q)
+        elif target.q is not None:
+            target_q = target.q if target.frame == "world" or tick.base_q is None else quat.multiply(base_q, target.q)
+        else:
+            target_q = quat.multiply(base_q, chain.forward(np.asarray(target.joints, float)))
+        meas_q = chain.forward(state.positions)
+        if tick.base_q is not None:
+            meas_q = quat.multiply(base_q, meas_q)
+        t = self.elapsed - self._origin_shift
+        if record is not None:
+            record.write(t, target_q, cmd, state.positions, meas_q, self.error_of(target_q, meas_q, state.truth_q), state.truth_q,
+                         moving=target.moving, tracked=target.tracking, base_q=base_q, mode=mode.name,
+                         source_t=target.source_t)
+        if self.observers:
+            data = TickData(t, self.elapsed, mode.name, target_q, cmd, rates, state, meas_q, base_q, target.status)
+            for observer in self.observers:
+                observer(data)
+
+    def _time_scaling(self) -> dict:
+        """The time-scaling report of the last planned trajectory (empty without one)."""
+        for mode in reversed(self._modes):  # noqa: B007
+            report = getattr(mode, "report", None)
+            if report is not None:
+                return jsonable_report(report)
+        return {}
+
+    def summary(self, result: RunResult) -> dict:
+        """summary.json of the run (the record adds the error statistics)."""
+        summary = run_summary(result, self.config, self.rate_hz, None)
+        summary["frame"] = ("world: target_q, meas_q (base attitude x forward kinematics), truth_q and base_q are "
+                            "orientations in the world frame; base_q is identity for a fixed base")
+        summary["modes"] = result.modes
+        summary["stop_errors"] = result.stop_errors
+        summary["clamped_ticks"] = result.clamped_ticks
+        summary["limited_ticks"] = result.limited_ticks
+        summary["limit_policy"] = self.limit_policy
+        if result.traceback_path is not None:
+            summary["traceback"] = str(result.traceback_path)
+        summary.update(self.extra_summary(result) if callable(self.extra_summary) else self.extra_summary)
+        return summary
+
+    def _save_traceback(self, exc: BaseException) -> Path | None:
+        folder = self.out if self.out is not None else Path.cwd()
+        path = folder / "traceback.txt"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path.write_text("".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+        except OSError:
+            return None
+        return path
+
+
+_IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _imu_attitude(gimbal):
+    def attitude():
+        imu = gimbal.base_imu()
+        return imu.q, imu.gyro
+
+    return attitude
+
+
+def _stop(gimbal, policy: str, faulted: Exception | None = None) -> list[str]:
+    """Apply a torque policy: "torque_off" releases every servo; "hold" keeps them holding
+    the present pose; "hold_others" (after a fault) holds the healthy servos and releases
+    the faulted ones where the backend can tell them apart (else it holds all). Returns
+    the errors met on the way (each also tried the next fallback: torque off)."""
+    errors = []
+    try:
+        if policy == "torque_off":
+            gimbal.torque(False)
+        elif faulted is not None:
+            gimbal.hold_healthy()
+        else:
+            gimbal.command(gimbal.read().positions)
+    except Exception as exc:  # recorded and reported, never swallowed
+        errors.append(f"{policy}: {type(exc).__name__}: {exc}")
+    return errors
+
+
+class _signals_as_exceptions:
+    """SIGTERM and SIGHUP raise :class:`Terminated` in the main thread while the loop runs
+    (Ctrl-C raises KeyboardInterrupt already). Elsewhere (another thread) nothing changes."""
+
+    SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
+
+    def __enter__(self):
+        self.saved = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self.saved[sig] = signal.signal(sig, _raise_terminated)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(signal.Signals(signum).name)
+
+
+class _signals_deferred:
+    """While stopping, Ctrl-C / SIGTERM / SIGHUP are noted, not raised, so a second Ctrl-C
+    cannot cut the torque policy short."""
+
+    def __enter__(self):
+        self.saved = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT,) + _signals_as_exceptions.SIGNALS:
+                self.saved[sig] = signal.signal(sig, lambda *_: None)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+        return False

@@ -1,0 +1,58 @@
+"""Modes that go to a joint pose: home (the neutral pose) and retract (the stowed pose,
+then the run ends with the exit torque policy). Both move all joints together (a
+straight line in joint space) within the limits, at most at ``[safety] approach_rate_dps``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import Mode, Target, Tick
+
+
+class PoseMode(Mode):
+    """Go to ``joints`` (rad) and hold there; ``done`` once it is reached."""
+
+    name = "pose"
+
+    def __init__(self, joints=None):
+        super().__init__()
+        self.joints = None if joints is None else np.asarray(joints, float)
+
+    def pose(self, tick: Tick) -> np.ndarray:
+        return self.joints
+
+    def start(self, tick: Tick, previous) -> None:
+        self.joints = np.asarray(self.pose(tick), float)
+
+    def update(self, tick: Tick) -> Target:
+        self.done = tick.controller.filter_finished and bool(
+            np.allclose(tick.setpoint, self.joints, atol=1e-9))
+        return Target(joints=self.joints, rates=None, synchronize=True, max_rate=tick.controller.approach_rate,
+                      status="done" if self.done else "moving", moving=not self.done)
+
+    def describe(self) -> dict:
+        out = {"mode": self.name}
+        if self.joints is not None:
+            out["joints_deg"] = [math.degrees(a) for a in self.joints]
+        return out
+
+
+class HomeMode(PoseMode):
+    """Back to ``[safety] neutral_deg`` (default all zero)."""
+
+    name = "home"
+
+    def pose(self, tick: Tick):
+        return tick.controller.neutral
+
+
+class RetractMode(PoseMode):
+    """To ``[safety] stowed_deg``; when it is reached the run ends (exit torque policy)."""
+
+    name = "retract"
+    ends_run = True
+
+    def pose(self, tick: Tick):
+        return tick.controller.stowed

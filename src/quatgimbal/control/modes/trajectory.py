@@ -1,0 +1,112 @@
+"""The trajectory mode: a planned motion (a trajectory file, a move, a payload replay),
+in the base frame, played exactly.
+
+When the mode starts it plans the joint trajectory from the present setpoint
+(``trajectory.joint_trajectory``, nearest the present joints) and the approach to the
+trajectory's first pose, at rest, through a copy of the setpoint filter (within the
+rate, acceleration and jerk limits, at most at the approach rate). Both are lists of
+samples on the control grid; each tick commands the next one (one period ahead: the
+servo reaches it during the tick). A trajectory that starts moving (a log) is caught up
+with by the filter's tracking law until it lands on the samples; from then on they are
+commanded exactly. After the end the last sample is held (the filter brakes a motion
+that ends moving).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import NAN, Mode, Target, Tick
+
+
+class TrajectoryMode(Mode):
+    """Play ``trajectory``: an orientation trajectory (base frame), a ``JointTrajectory``,
+    or a function ``plan(controller, start_angles) -> trajectory`` (a move from the present
+    orientation). ``source_times`` (s, one per sample of a JointTrajectory, optional):
+    the log time of each sample (replays), recorded as ``source_t``. ``align_time``:
+    the record's ``t`` = 0 where the trajectory starts (the approach at negative times),
+    as ``run``/``move``/``replay`` record it."""
+
+    name, frame = "trajectory", "base"
+
+    def __init__(self, trajectory, *, source_times=None, align_time: bool = False, label: str = "trajectory"):
+        super().__init__()
+        self.trajectory, self.source_times, self.align_time, self.label = trajectory, source_times, align_time, label
+        self.joint_traj = None
+        self.approach = []
+        self.t_start = 0.0
+        self.report = None
+
+    def start(self, tick: Tick, previous) -> None:
+        from ...trajectory import JointTrajectory, joint_trajectory
+
+        controller = tick.controller
+        chain = controller.chain
+        start = np.asarray(tick.setpoint, float)
+        trajectory = self.trajectory
+        if callable(trajectory) and not hasattr(trajectory, "at"):
+            trajectory = trajectory(controller, start)
+        if not isinstance(trajectory, JointTrajectory):
+            trajectory = joint_trajectory(trajectory, chain, controller.rate_hz, near=start)
+        self.joint_traj = jt = trajectory
+        self.report = jt.report
+        n = int(math.floor(jt.duration * controller.rate_hz + 1e-9)) + 1
+        on_grid = len(jt.t) >= n and np.allclose(jt.t[:n], np.arange(n) * tick.dt, atol=1e-9)
+        if on_grid:
+            self.angles, self.rates, self.q = jt.angles[:n], jt.rates[:n], jt.q_target[:n]
+            self.accels = jt.accels[:n]
+        else:
+            times = np.minimum(np.arange(n) * tick.dt, jt.duration)
+            self.angles, self.rates = jt.at(times)
+            self.q = jt.target_at(times)
+            self.accels = np.gradient(self.rates, tick.dt, axis=0) if n > 1 else np.zeros_like(self.rates)
+        self.dt = tick.dt
+        # to the first sample at rest; a trajectory that starts moving is caught up with
+        # by the setpoint filter (never a run-up backwards, never a step in the rate)
+        zeros = np.zeros(chain.n)
+        self.approach = controller.plan_approach(start, self.angles[0], zeros, zeros)
+        # starting from rest within what one period of the limits allows: played exactly
+        f = controller.filter
+        self.locked = bool(np.all(np.abs(self.rates[0]) <= 0.5 * f.amax * tick.dt)
+                           and np.all(np.abs(self.accels[0]) <= 0.5 * f.jmax * tick.dt))
+        self.t_start = tick.elapsed
+        if self.align_time:
+            controller.set_time_origin(tick.elapsed + len(self.approach) * tick.dt)
+
+    def update(self, tick: Tick) -> Target:
+        chain = tick.controller.chain
+        # the sample is the one of the gimbal's time: a real-time loop that skipped late
+        # ticks stays on schedule
+        na, k = len(self.approach), int(round((tick.elapsed - self.t_start) / tick.dt))
+        if k < na:  # the approach: sample k is the setpoint one period ahead
+            p, v, a = self.approach[k]
+            here = tick.setpoint
+            return Target(joints=p, rates=v, accels=a, exact=True, record_q=chain.forward(np.asarray(here)),
+                          tracking=False, status="approach")
+        i = k - na  # trajectory sample i is "now"; i + 1 is commanded
+        last = len(self.angles) - 1
+        j = min(i + 1, last)
+        self.done = i >= last
+        source_t = float(self.source_times[min(i, len(self.source_times) - 1)]) if self.source_times is not None else NAN
+        if i >= last:  # after the end: hold the last sample (the filter brakes a motion that ends moving)
+            braking = not tick.controller.filter_finished
+            return Target(joints=self.angles[last], record_q=self.q[last], moving=False,
+                          status="braking" if braking else "done", tracking=not braking, source_t=source_t)
+        if not self.locked:  # catching up: the filter tracks sample i until sample j is within reach
+            self.locked = tick.controller.on_track
+        if not self.locked:
+            return Target(joints=self.angles[i], rates=self.rates[i], accels=self.accels[i], track=True,
+                          lock_to=(self.angles[j], self.rates[j]), record_q=self.q[i], status="catching up",
+                          tracking=False,
+                          source_t=source_t)
+        return Target(joints=self.angles[j], rates=self.rates[j], accels=self.accels[j], exact=True,
+                      record_q=self.q[min(i, last)], status="playing", source_t=source_t)
+
+    def describe(self) -> dict:
+        out = {"mode": self.name, "source": self.label}
+        if self.joint_traj is not None:
+            out["duration_s"] = self.joint_traj.duration
+            out["approach_s"] = len(self.approach) * self.dt
+        return out

@@ -1,0 +1,262 @@
+"""The online setpoint filter: every joint command stays within its angle, rate,
+acceleration and jerk limits, whatever the target does.
+
+Each tick the filter gets a joint-space target (angles in rad and, optionally, rates in
+rad/s) and returns the next setpoint one control period ahead: position, velocity and
+acceleration of a jerk-limited motion that starts from the filter's own state (Ruckig's
+online interface). A new target or a mode switch therefore never jumps: the motion
+bends from where the joints are going toward where they should go.
+
+A moving target (a live mode) is given as its state ``horizon`` ahead (two periods) and
+the filter is asked to arrive no sooner than that: a target it can follow is then
+tracked exactly, and one it cannot (a jump, a mode switch, a motion beyond the limits)
+is reached as fast as the limits allow. Planned trajectories are already within the
+limits; their samples bypass the filter (:meth:`SetpointFilter.follow`) so they are
+played exactly, and the filter continues from the sample's state when the next mode
+takes over.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: fraction of the rate limit a target velocity may ask for (Ruckig rejects a target
+#: velocity at or beyond the limit; the margin leaves room to correct a position error)
+TARGET_RATE_MARGIN = 0.95
+#: 1/s: a move to a pose at rate v accelerates at most at this times v (full speed in 0.25 s)
+POSE_ACCEL_PER_RATE = 4.0
+#: 1/s: ... and its jerk is at most this times that acceleration (full acceleration in 0.1 s)
+POSE_JERK_PER_ACCEL = 10.0
+#: fraction of the limits a jump onto a caught-up trajectory may use
+JUMP_MARGIN = 0.5
+#: rad/s: bandwidth of the tracking law (a triple pole), capped at 0.4 / dt (the discrete law is
+#: stable up to about 0.6 / dt)
+BANDWIDTH = 30.0
+#: rad: position error beyond which the time-optimal motion (Ruckig) takes over
+FAR_POSITION = 0.1
+
+
+class SetpointFilter:
+    """A jerk-limited joint setpoint filter for ``n`` joints at period ``dt`` (s).
+
+    ``limits`` (n, 2) rad; ``max_rates`` rad/s, ``max_accels`` rad/s², ``max_jerks``
+    rad/s³ (per joint). ``state`` is ``(position, velocity, acceleration)`` of the last
+    setpoint, arrays of n. Targets outside the angle limits are clamped to them and
+    counted in ``clamped`` (the controller reports it); a setpoint can still not pass a
+    limit unless the filter cannot brake in time for a target that jumped to it.
+    """
+
+    def __init__(self, n: int, dt: float, limits, max_rates, max_accels, max_jerks):
+        from ruckig import DurationDiscretization, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+
+        self.n, self.dt = n, float(dt)
+        self.lo = np.asarray(limits, float)[:, 0].copy()
+        self.hi = np.asarray(limits, float)[:, 1].copy()
+        self.vmax = np.asarray(max_rates, float).copy()
+        self.amax = np.asarray(max_accels, float).copy()
+        self.jmax = np.asarray(max_jerks, float).copy()
+        self._otg = Ruckig(n, self.dt)
+        self._inp = InputParameter(n)
+        self._out = OutputParameter(n)
+        self._inp.max_velocity = self.vmax.tolist()
+        self._inp.max_acceleration = self.amax.tolist()
+        self._inp.max_jerk = self.jmax.tolist()
+        self._inp.duration_discretization = DurationDiscretization.Continuous
+        self._sync = {False: Synchronization.No, True: Synchronization.Time}
+        #: rad/s: the tracking law's bandwidth (a triple pole; stable for bandwidth·dt << 1)
+        self.bandwidth = min(BANDWIDTH, 0.4 / self.dt)
+        #: beyond these errors (rad, rad/s) Ruckig's time-optimal motion takes over
+        self.far_position = [FAR_POSITION] * n
+        self._near = False
+        self.limited = False
+        self._ok = (Result.Working, Result.Finished)
+        self._finished = Result.Finished
+        self._vcap = (TARGET_RATE_MARGIN * self.vmax).tolist()
+        self._acap = (TARGET_RATE_MARGIN * self.amax).tolist()
+        self._limits_py = (self.lo.tolist(), self.hi.tolist(), self.vmax.tolist(), self.amax.tolist(),
+                           self.jmax.tolist())
+        self._speed = None  # the rate limit set by the last step (None: the joints' own)
+        self.finished = False
+        self.clamped = False
+        self.reset(np.zeros(n))
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        inp = self._inp
+        return (np.array(inp.current_position), np.array(inp.current_velocity),
+                np.array(inp.current_acceleration))
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array(self._inp.current_position)
+
+    def reset(self, position, velocity=None, acceleration=None) -> None:
+        """Start from this state (rad, rad/s, rad/s²; velocity and acceleration default 0)."""
+        inp = self._inp
+        zeros = [0.0] * self.n
+        inp.current_position = np.asarray(position, float).tolist()
+        inp.current_velocity = zeros if velocity is None else np.asarray(velocity, float).tolist()
+        inp.current_acceleration = zeros if acceleration is None else np.asarray(acceleration, float).tolist()
+        self.finished = False
+
+    def follow(self, position, velocity, acceleration) -> None:
+        """Take a planned sample as the new state (the sample is commanded as it is)."""
+        self.reset(position, velocity, acceleration)
+        self.finished = True
+
+    def step(self, target, rates=None, *, synchronize: bool = False, max_rate=None, accels=None):
+        """The next setpoint toward ``target`` (rad) arriving with ``rates`` (rad/s,
+        default at rest). ``synchronize``: all joints arrive together (a straight line in
+        joint space, for moves to a pose); else each joint takes its own fastest way
+        (tracking). ``max_rate`` (rad/s, optional) lowers every joint's rate limit (the
+        approach rate), and the acceleration to ``POSE_ACCEL_PER_RATE`` times it (full
+        speed in 0.25 s) and the jerk to ``POSE_JERK_PER_ACCEL`` times that; ``accels`` (rad/s², default 0) the arrival acceleration. Returns (position, velocity, acceleration) as lists."""
+        inp = self._inp
+        self.limited = False
+        lo, hi = self.lo.tolist(), self.hi.tolist()
+        goal = target.tolist() if hasattr(target, "tolist") else list(target)
+        clamped = False
+        for i, g in enumerate(goal):
+            if g < lo[i]:
+                goal[i], clamped = lo[i], True
+            elif g > hi[i]:
+                goal[i], clamped = hi[i], True
+        self.clamped = clamped
+        vcap = self._vcap if max_rate is None else [min(c, TARGET_RATE_MARGIN * max_rate) for c in self._vcap]
+        if rates is None:
+            vel = [0.0] * self.n
+        else:
+            vel = [max(-c, min(c, float(v))) for v, c in zip(rates, vcap)]
+        inp.target_position = goal
+        inp.target_velocity = vel
+        if accels is None:
+            inp.target_acceleration = [0.0] * self.n
+        else:
+            inp.target_acceleration = [_reachable_accel(v, float(a), ac, vc, j)
+                                       for v, a, ac, vc, j in zip(vel, accels, self._acap, vcap, self._limits_py[4])]
+        inp.synchronization = self._sync[synchronize]
+        if max_rate is None:
+            if self._speed is not None:
+                self._speed = None
+                inp.max_velocity, inp.max_acceleration, inp.max_jerk = (
+                    self.vmax.tolist(), self.amax.tolist(), self.jmax.tolist())
+        else:  # a move to a pose: gentle, like a min-jerk approach, but never below the
+            # present motion (Ruckig cannot start from a state beyond its limits)
+            self._speed = max_rate
+            rate = np.minimum(self.vmax, np.maximum(max_rate, np.abs(inp.current_velocity)))
+            accel = np.minimum(self.amax, np.maximum(POSE_ACCEL_PER_RATE * max_rate, np.abs(inp.current_acceleration)))
+            inp.max_velocity = rate.tolist()
+            inp.max_acceleration = accel.tolist()
+            inp.max_jerk = np.minimum(self.jmax, POSE_JERK_PER_ACCEL * accel).tolist()
+        result = self._otg.update(inp, self._out)
+        if result not in self._ok:
+            raise RuntimeError(f"setpoint filter: Ruckig returned {result} for target {goal}")
+        self.finished = result == self._finished
+        out = self._out
+        out.pass_to_input(inp)
+        position = out.new_position
+        if any(x < a or x > b for x, a, b in zip(position, lo, hi)):  # cannot brake in time: stop at the limit
+            position = [min(max(x, a), b) for x, a, b in zip(position, lo, hi)]
+            inp.current_position = position
+            inp.current_velocity = inp.current_acceleration = [0.0] * self.n
+            self.limited = True
+            return position, [0.0] * self.n, [0.0] * self.n
+        return position, out.new_velocity, out.new_acceleration
+
+    def track(self, target, rates, accels):
+        """The next setpoint following a moving target: ``target`` (rad), ``rates``
+        (rad/s) and ``accels`` (rad/s²) are the target's state now.
+
+        Near the target a linear law on the jerk (a triple pole at ``-bandwidth``, with
+        the target's rate and acceleration fed forward) follows it without lag or
+        chatter; the jerk, acceleration and rate are kept within the limits by braking
+        ahead of them. Far from it (a jump, a mode switch: more than ``FAR_POSITION``)
+        Ruckig's time-optimal motion toward the target's position takes over until the
+        joints are near again. ``self.limited`` is True while a
+        limit shapes the motion."""
+        inp = self._inp
+        p, v, a = inp.current_position, inp.current_velocity, inp.current_acceleration
+        tp = target.tolist() if hasattr(target, "tolist") else list(target)
+        tv = rates.tolist() if hasattr(rates, "tolist") else list(rates)
+        ta = accels.tolist() if hasattr(accels, "tolist") else list(accels)
+        lo, hi, vmax, amax, jmax = self._limits_py
+        near = self._near
+        scale = 1.0 if near else 0.5  # hysteresis: back to tracking only when well within
+        near = all(abs(t - x) <= scale * far for t, x, far in zip(tp, p, self.far_position))
+        self._near = near
+        if not near:  # far: to the target's position, time-optimally (a run-up to its
+            # moving state could start backwards); the tracking law takes over when near
+            result = self.step(tp, None)
+            self.limited = True
+            return result
+        dt, w = self.dt, self.bandwidth
+        k1, k2, k3 = w * w * w, 3.0 * w * w, 3.0 * w
+        dt2, dt3 = dt * dt / 2.0, dt * dt * dt / 6.0
+        limited = False
+        p1, v1, a1 = [0.0] * self.n, [0.0] * self.n, [0.0] * self.n
+        for i in range(self.n):
+            pi, vi, ai = p[i], v[i], a[i]
+            j = k1 * (tp[i] - pi) + k2 * (tv[i] - vi) + k3 * (ta[i] - ai)
+            jm, am, vm = jmax[i], amax[i], vmax[i]
+            # the accelerations from which the jerk limit can still keep the rate within ±vm
+            a_hi = min(am, _accel_room(vm - vi, jm, dt))
+            a_lo = max(-am, -_accel_room(vm + vi, jm, dt))
+            j_lo, j_hi = max(-jm, (a_lo - ai) / dt), min(jm, (a_hi - ai) / dt)
+            if j_lo > j_hi:  # already beyond: brake as hard as the jerk limit allows
+                j_lo = j_hi = -jm if vi > 0 else jm
+            if j < j_lo or j > j_hi:
+                j, limited = min(max(j, j_lo), j_hi), True
+            a1[i] = ai + j * dt
+            v1[i] = vi + ai * dt + j * dt2
+            p1[i] = pi + vi * dt + ai * dt2 + j * dt3
+            if p1[i] < lo[i] or p1[i] > hi[i]:  # the last guard: never past a joint limit
+                p1[i] = min(max(p1[i], lo[i]), hi[i])
+                v1[i] = a1[i] = 0.0
+                limited = True
+        inp.current_position, inp.current_velocity, inp.current_acceleration = p1, v1, a1
+        self.limited = limited
+        self.finished = False
+        return p1, v1, a1
+
+    def can_jump_to(self, position, rate, margin: float = JUMP_MARGIN) -> bool:
+        """True when commanding ``position`` (rad) next, arriving with ``rate`` (rad/s),
+        keeps the setpoints' finite-difference rate and acceleration within the limits,
+        and the jerk and the rate mismatch within ``margin`` of what the limits allow in
+        one period (so a caught-up trajectory can be played exactly)."""
+        inp = self._inp
+        dt = self.dt
+        for i, (p0, v0, a0) in enumerate(zip(inp.current_position, inp.current_velocity, inp.current_acceleration)):
+            v1 = (position[i] - p0) / dt
+            a1 = (v1 - v0) / dt
+            if not (abs(v1) <= self.vmax[i] and abs(a1) <= self.amax[i]
+                    and abs(a1 - a0) <= margin * self.jmax[i] * dt
+                    and abs(rate[i] - v1) <= margin * self.amax[i] * dt):
+                return False
+        return True
+
+    def copy(self) -> "SetpointFilter":
+        """A filter with the same limits and state (to plan ahead without moving this one)."""
+        other = SetpointFilter(self.n, self.dt, np.stack([self.lo, self.hi], axis=1), self.vmax, self.amax, self.jmax)
+        other.reset(*self.state)
+        return other
+
+
+def _accel_room(room: float, jmax: float, dt: float) -> float:
+    """The largest acceleration toward a rate limit ``room`` rad/s away from which the
+    jerk limit still brings the acceleration to zero before the limit (one period of
+    delay included); negative when already beyond it."""
+    if room < 0.0:
+        return -math.sqrt(2.0 * jmax * -room)
+    jd = jmax * dt
+    return -jd + math.sqrt(jd * jd + 2.0 * jmax * room)
+
+
+def _reachable_accel(v: float, a: float, amax: float, vmax: float, jmax: float) -> float:
+    """``a`` within ±amax and small enough that a target state moving at ``v`` with it
+    lies on a path within ±vmax (Ruckig's condition |v| + a²/(2 jmax) <= vmax, before
+    and after the target)."""
+    a = max(-amax, min(amax, a))
+    a_room = math.sqrt(2.0 * jmax * max(0.0, vmax - abs(v)))
+    return a if abs(a) <= a_room else math.copysign(a_room, a)
