@@ -239,12 +239,13 @@ class Controller:
             try:
                 state = gimbal.read()
                 self.filter.reset(np.asarray(state.positions, float))
-                if self.mode is None and not self._pending and not self._schedule:
+                # the first mode starts (a trajectory is planned) before the clock does
+                self._apply_commands()
+                if self.mode is None:  # until the first command: hold the present pose
                     from .modes.poses import PoseMode
 
                     self._pending.append(PoseMode(np.asarray(state.positions, float)))
-                # the first mode starts (a trajectory is planned) before the clock does
-                self._apply_commands()
+                    self._apply_commands()
                 if self.base_motion is not None:
                     gimbal.set_base_orientation(*self.base_motion.at(0.0))
                 self._observe()

@@ -14,7 +14,7 @@ from .base import Mode, Target, Tick
 class PoseMode(Mode):
     """Go to ``joints`` (rad) and hold there; ``done`` once it is reached."""
 
-    name = "pose"
+    name = "hold"
 
     def __init__(self, joints=None):
         super().__init__()
