@@ -214,10 +214,13 @@ def test_home_and_retract(cfg, tmp_path):
 
 
 def test_retract_without_a_stowed_pose_is_a_clear_error(cfg):
+    import dataclasses
+
     from quatgimbal.sim.backend import SimGimbal
 
-    with SimGimbal(cfg) as gimbal:
-        controller = Controller(gimbal, cfg, RATE)
+    unstowed = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, stowed=None))
+    with SimGimbal(unstowed) as gimbal:
+        controller = Controller(gimbal, unstowed, RATE)
         with pytest.raises(ConfigError, match="stowed_deg"):
             controller.set_mode(RetractMode())
 
