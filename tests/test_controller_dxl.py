@@ -1,0 +1,71 @@
+"""The live controller on the Dynamixel backend: the real dynamixel-sdk against the
+byte-level emulator (three XM430 on a pseudo-terminal). Bare servos know no base
+attitude: base-frame modes run, world-frame modes are refused with a clear message.
+Real time on a loaded machine: the assertions count ticks and compare poses, not speed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quatgimbal.control.controller import Controller
+from quatgimbal.control.modes import FollowMode, HomeMode, LookAtMode, RateMode, RetractMode, TrajectoryMode, move_plan
+from quatgimbal.control.modes.base import from_zyx
+from quatgimbal.errors import ConfigError, ServoFault
+from test_dxl_backend import XM430, dxl_config, opened, wait_for
+
+RATE = 50.0  # Hz: comfortably within what the emulator thread answers on a busy machine
+
+
+def torques(emu, ids=(1, 2, 3)) -> list[int]:
+    return [emu.read_value(i, "Torque Enable") for i in ids]
+
+
+def test_base_frame_modes_run_on_servos_and_world_modes_are_refused(tmp_path):
+    cfg = dxl_config(XM430, safety={"stowed": (0.0, 0.0, math.radians(30.0))})
+    ticks = []
+    with opened(cfg) as (emu, gimbal):
+        controller = Controller(gimbal, cfg, RATE, out=tmp_path / "run", observers=[ticks.append])
+        with pytest.raises(ConfigError, match=r"mode 'follow' .*needs the base attitude.*dynamixel.*"
+                                              r"rate and look_at with frame = \"base\""):
+            controller.set_mode(FollowMode())
+        controller.schedule(0.0, TrajectoryMode(move_plan(from_zyx(math.radians(30.0), 0.0, 0.0))))
+        controller.schedule(1.5, RateMode((math.radians(-20.0), 0.0, 0.0), timeout_s=1.0, frame="base"))
+        controller.schedule(3.0, LookAtMode([3.0, 0.0, -3.0], frame="base"))
+        controller.schedule(4.5, HomeMode())
+        controller.schedule(5.5, RetractMode())
+        result = controller.run_for(12.0)
+    assert result.stopped_by == "retracted"
+    t = np.array([d.elapsed for d in ticks])
+    yaw = np.degrees([d.command[0] for d in ticks])
+    pitch = np.degrees([d.command[2] for d in ticks])
+    at = lambda when: int(np.searchsorted(t, when))  # noqa: E731
+    assert yaw[at(1.45)] == pytest.approx(30.0, abs=0.5)          # the move, from where the servos were
+    assert yaw[at(2.95)] == pytest.approx(10.0, abs=2.0)          # then 20°/s back for 1 s
+    assert pitch[at(4.45)] == pytest.approx(45.0, abs=1.0)        # look 45° down at the point
+    assert abs(yaw[at(5.45)]) < 0.5                               # home
+    np.testing.assert_allclose(np.degrees(ticks[-1].command), [0.0, 0.0, 30.0], atol=1e-6)  # stowed
+    # the servos followed (the emulator's shafts, read back by the SDK)
+    measured = np.degrees(ticks[-1].state.positions)
+    np.testing.assert_allclose(measured, [0.0, 0.0, 30.0], atol=1.0)
+    assert [m["mode"] for m in result.modes] == ["trajectory", "rate", "look_at", "home", "retract"]
+
+
+def test_a_servo_fault_in_a_live_mode_applies_the_fault_policy(tmp_path):
+    cfg = dxl_config(XM430, safety={"on_fault": "torque_off"})
+    with opened(cfg) as (emu, gimbal):
+        def overload(data, seen=[]):  # noqa: B006 (a tick counter)
+            seen.append(data.t)
+            if len(seen) == 25:
+                emu.inject_hardware_error(3, "overload")
+
+        controller = Controller(gimbal, cfg, RATE, mode=RateMode((0.0, math.radians(10.0), 0.0), frame="base",
+                                                                  timeout_s=5.0),
+                                out=tmp_path / "run", observers=[overload])
+        with pytest.raises(ServoFault, match=r"pitch \(ID 3\): overload"):
+            controller.run_for(5.0)
+        assert wait_for(lambda: torques(emu) == [0, 0, 0])
+    assert controller.result.stopped_by.startswith("error: ServoFault: pitch (ID 3): overload")
+    assert controller.result.ticks >= 25
