@@ -177,7 +177,7 @@ def bench_replay_in_simulator():
 
     def base_run(out, hold):
         with SimGimbal(cfg) as gimbal:
-            stabilize.run_base(gimbal, chain, base_path, SIM_RATE_HZ, hold=hold, out=out, config=cfg)
+            stabilize.run_base(gimbal, cfg, base_path, SIM_RATE_HZ, hold=hold, out=out)
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

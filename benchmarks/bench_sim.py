@@ -166,7 +166,7 @@ def _closed_loop(cfg, chain, joint_traj, rate: float, lead: int, out: Path):
     for _ in range(3):
         with SimGimbal(cfg) as g:
             t0 = time.perf_counter()
-            result = run(joint_traj, g, chain, rate, out=out, config=cfg, lead_ticks=lead)
+            result = run(joint_traj, g, chain, rate, out=out, config=cfg)  # the sample one tick ahead
             walls.append(time.perf_counter() - t0)
     return statistics.median(walls), result
 
@@ -207,7 +207,7 @@ def bench_closed_loop_demo():
             joint_traj = joint_trajectory(traj, chain, rate)
             peak = np.degrees(np.abs(joint_traj.rates).max())
             for label, variant in (("tuned (P 4000, FF1, profile)", cfg), ("factory (P 800, no FF)", _factory_gains(cfg))):
-                for lead in (1, 0):
+                for lead in (1,):  # the controller always commands the next tick's sample
                     wall, r = _closed_loop(variant, chain, joint_traj, rate, lead, Path(tmp) / "run")
                     e = r.error
                     rows.append(f"| {rate:.0f} Hz | {label} | {lead} tick | {r.duration / wall:.0f}× | "

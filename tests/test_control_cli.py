@@ -142,6 +142,17 @@ def test_sigterm_stops_like_ctrl_c_with_exit_143(tmp_path):
     assert summary["ticks_recorded"] == len(rows) - 1 >= 100
 
 
+def test_two_ctrl_c_in_quick_succession_still_apply_the_policy(tmp_path):
+    proc = control_process(tmp_path, "--duration", "60", "--realtime")
+    wait_for_rows(tmp_path / "run" / "run.csv", 100)
+    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by"] == "interrupt" and summary["stop_errors"] == []
+
+
 def test_any_exception_in_the_loop_is_a_fault_with_its_traceback_saved(tmp_path, capsys, monkeypatch):
     def broken(self, tick):
         raise OSError(28, "No space left on device")

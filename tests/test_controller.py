@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quatgimbal import config as config_module
 from quatgimbal import quaternion as quat
@@ -345,3 +347,30 @@ def test_setpoint_filter_tracks_a_feasible_target_exactly_and_limits_a_jump():
     rate = np.diff(positions) / dt
     assert positions[-1] == pytest.approx(2.0, abs=1e-6)
     assert np.abs(rate).max() <= 3.0 + 1e-9 and np.abs(np.diff(rate) / dt).max() <= 20.0 + 500.0 * dt
+
+
+@settings(derandomize=True, max_examples=60)
+@given(st.lists(st.floats(-1, 1), min_size=8, max_size=8).filter(lambda v: min(np.linalg.norm(v[:4]),
+                                                                                np.linalg.norm(v[4:])) > 0.1),
+       st.lists(st.floats(-2, 2), min_size=3, max_size=3))
+def test_the_loops_plain_python_quaternions_agree_with_the_core(values, v):
+    from quatgimbal.control.fastmath import qconj, qmul, qrot
+
+    p, q = quat.normalize(np.array(values[:4])), quat.normalize(np.array(values[4:]))
+    np.testing.assert_allclose(qmul(p, q), quat.multiply(p, q), atol=1e-12)
+    np.testing.assert_allclose(qconj(p), quat.conjugate(p), atol=0)
+    np.testing.assert_allclose(qrot(p, v), quat.rotate(p, np.array(v)), atol=1e-12)
+
+
+@settings(derandomize=True, max_examples=60)
+@given(st.lists(st.floats(-3, 3), min_size=3, max_size=3), st.lists(st.floats(-2, 2), min_size=3, max_size=3))
+def test_the_loops_joint_rates_agree_with_the_chain(angles, omega):
+    from quatgimbal.control.fastmath import joint_rates3
+    from quatgimbal.kinematics import Chain
+
+    chain = Chain.from_config(config_module.load(SIM))
+    rates = joint_rates3([tuple(a) for a in chain.axes.tolist()], angles, omega, 0.15)
+    if rates is None:  # near gimbal lock the loop uses the chain's damped least squares
+        assert chain.singularity_distance(np.array(angles)) < 0.15 + 1e-9
+        return
+    np.testing.assert_allclose(chain.angular_velocity(np.array(angles), rates), omega, atol=1e-9)

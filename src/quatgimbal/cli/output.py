@@ -21,6 +21,8 @@ def print_summary(result) -> None:
         joints = sorted({f"{r['joint']} {r['limit']}" for r in scaling["regions"]})
         rows.append(("slowed down", f"{scaling['original_duration']:.2f} s -> {scaling['duration']:.2f} s "
                                     f"for the joint limits ({', '.join(joints)}; see summary.json)"))
+    for line in getattr(result, "stop_errors", ()):
+        rows.append(("stop error", line))
     print_rows(rows)
 
 

@@ -38,13 +38,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .. import quaternion as quat
 from ..errors import ConfigError, QuatgimbalError, ReachabilityError
 from ..gimbal import Gimbal
 from .modes.base import Mode, Target, Tick
+from .fastmath import joint_rates3, qconj, qmul, qrot
 from .setpoint import SetpointFilter
 from .summary import RunResult, TrackingError, jsonable_report, run_summary
 
+#: |det| of the joint axes below which joint rates come from damped least squares (as
+#: Chain.joint_rates' own fast path: 3 x its damping)
+JOINT_RATES_MIN_DET = 0.15
 MISSED_FRACTION = 0.5  # a tick that starts later than half a period is a missed deadline
 #: rad: the largest joint step inverse kinematics may take between ticks before a forced
 #: branch switch counts as a jump (see Chain.inverse)
@@ -138,6 +141,7 @@ class Controller:
         self._modes: list[Mode] = []
         self._mode_starts: list[float] = []
         self.error_of = TrackingError(self.chain)
+        self._axes = [tuple(a) for a in self.chain.axes.tolist()]
         if mode is not None:
             self.set_mode(mode)
         self._origin_shift = 0.0
@@ -332,7 +336,7 @@ class Controller:
         setpoint = self.filter.position
         camera = chain.forward(setpoint)
         if base_q is not None:
-            camera = quat.multiply(base_q, camera)
+            camera = qmul(base_q, camera)
         tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, setpoint, camera, self)
         self._last_tick = tick
         mode = self.mode
@@ -394,9 +398,9 @@ class Controller:
         """An orientation and rate in ``frame`` as the camera's in the base frame."""
         if frame == "base":
             return q, omega
-        inv = quat.conjugate(tick.base_q)
-        q_rel = quat.multiply(inv, q)
-        w_rel = None if omega is None else quat.rotate(inv, omega) - tick.base_gyro
+        inv = qconj(tick.base_q)
+        q_rel = qmul(inv, q)
+        w_rel = None if omega is None else np.subtract(qrot(inv, omega), tick.base_gyro)
         return q_rel, w_rel
 
     def solve(self, q, omega, frame: str, tick: Tick):
@@ -409,7 +413,11 @@ class Controller:
                 self.clamped_ticks += 1
         else:
             angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
-        rates = None if w_rel is None else chain.joint_rates(angles, w_rel, least_squares=True)
+        if w_rel is None:
+            return angles, None
+        rates = joint_rates3(self._axes, angles.tolist(), w_rel.tolist(), JOINT_RATES_MIN_DET) if chain.n == 3 else None
+        if rates is None:  # a pan-tilt, or near gimbal lock: damped least squares
+            rates = chain.joint_rates(angles, w_rel, least_squares=True)
         return angles, rates
 
     def limit_in_the_way(self, q, frame: str) -> str | None:
@@ -479,21 +487,22 @@ class Controller:
         if target.record_q is not None:
             target_q = target.record_q
             if target.record_frame == "base" and tick.base_q is not None:
-                target_q = quat.multiply(base_q, target_q)
+                target_q = qmul(base_q, target_q)
         elif target.q is not None:
-            target_q = target.q if target.frame == "world" or tick.base_q is None else quat.multiply(base_q, target.q)
+            target_q = target.q if target.frame == "world" or tick.base_q is None else qmul(base_q, target.q)
         else:
-            target_q = quat.multiply(base_q, chain.forward(np.asarray(target.joints, float)))
+            target_q = qmul(base_q, chain.forward(np.asarray(target.joints, float)))
         meas_q = chain.forward(state.positions)
         if tick.base_q is not None:
-            meas_q = quat.multiply(base_q, meas_q)
+            meas_q = qmul(base_q, meas_q)
         t = self.elapsed - self._origin_shift
         if record is not None:
             record.write(t, target_q, cmd, state.positions, meas_q, self.error_of(target_q, meas_q, state.truth_q), state.truth_q,
                          moving=target.moving, tracked=target.tracking, base_q=base_q, mode=mode.name,
                          source_t=target.source_t)
         if self.observers:
-            data = TickData(t, self.elapsed, mode.name, target_q, cmd, rates, state, meas_q, base_q, target.status)
+            data = TickData(t, self.elapsed, mode.name, np.asarray(target_q, float), cmd, rates, state,
+                            np.asarray(meas_q, float), np.asarray(base_q, float), target.status)
             for observer in self.observers:
                 observer(data)
 

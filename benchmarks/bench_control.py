@@ -1,0 +1,228 @@
+"""The live controller's speed: the simulator (real-time factor, cost per stage of a tick)
+and the Dynamixel bus (a live mode against the emulator at 1 Mbps, 3 servos).
+
+- ``follow`` mode on ``sim-3axis`` at 500 Hz with the record, the base rolling, pitching and
+  yawing (the lock/look_at criterion's sines): simulated seconds per wall second, median of
+  5 runs of 10 s; beside it the same without the record, with the base still, and the
+  planned playback of the demo trajectory through the same loop (``loop.run``);
+- the cost of each stage of a tick (physics, base motion, read, base IMU, the mode, inverse
+  kinematics and joint rates, the setpoint filter, command, record), measured by timing
+  each call inside real runs;
+- on the emulator (its own process, wire timing on, 1 Mbps, 3 × XM430): the ``rate`` mode
+  (base frame) and ``look_at`` (base frame) asked for at the bus limit; the loop rate they
+  keep (ticks / wall time) against the bus limit from the packet bytes (``bench_bus``).
+
+Run: ``cd benchmarks && ../.venv/bin/python bench_control.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(ROOT / "src"))
+
+from _results import machine, write_section  # noqa: E402
+
+from quatgimbal import config  # noqa: E402
+
+SIM = ROOT / "configs" / "sim-3axis.toml"
+DXL = ROOT / "configs" / "dxl-3axis-xm430.toml"
+RATE = 500.0
+SECONDS = 10.0
+RUNS = 5
+SINES = [("roll", 10.0, 0.5), ("pitch", 5.0, 1.0), ("yaw", 20.0, 0.2)]
+
+
+def sines():
+    from quatgimbal.control.base_motion import ScriptedBaseMotion, Waveform
+
+    return ScriptedBaseMotion([Waveform(axis, "sine", math.radians(a), (f, f)) for axis, a, f in SINES])
+
+
+def follow_run(cfg, out, motion, stages=None) -> float:
+    """Wall time (s) of SECONDS of follow mode at RATE."""
+    from quatgimbal.control.controller import Controller
+    from quatgimbal.control.modes import FollowMode
+    from quatgimbal.sim.backend import SimGimbal
+
+    with SimGimbal(cfg) as gimbal:
+        target = gimbal if stages is None else stages.wrap_gimbal(gimbal)
+        controller = Controller(target, cfg, RATE, out=out, base_motion=motion, mode=FollowMode(tau_s=1.0))
+        if stages is not None:
+            stages.wrap_controller(controller)
+        t0 = time.perf_counter()
+        result = controller.run_for(SECONDS)
+        wall = time.perf_counter() - t0
+    assert result.stopped_by == "end" and result.ticks == int(SECONDS * RATE) + 1, result
+    return wall
+
+
+def playback_run(cfg, joint_traj, chain, out) -> tuple[float, float]:
+    from quatgimbal.control.loop import run
+    from quatgimbal.sim.backend import SimGimbal
+
+    with SimGimbal(cfg) as gimbal:
+        t0 = time.perf_counter()
+        result = run(joint_traj, gimbal, chain, RATE, out=out, config=cfg)
+        return time.perf_counter() - t0, result.duration + 0.25
+
+
+class Stages:
+    """Accumulates the time spent in each stage of the tick (wrapping the real calls)."""
+
+    NAMES = ("physics (wait_until: 2 steps)", "base motion (set_base_orientation)", "read", "base IMU",
+             "mode (follow: update)", "inverse kinematics + joint rates", "setpoint filter (track)", "command",
+             "record (write + flush)")
+
+    def __init__(self):
+        self.total = dict.fromkeys(self.NAMES, 0.0)
+
+    def timed(self, name, fn):
+        total = self.total
+
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                total[name] += time.perf_counter() - t0
+
+        return wrapper
+
+    def wrap_gimbal(self, gimbal):
+        for attr, name in (("wait_until", self.NAMES[0]), ("set_base_orientation", self.NAMES[1]),
+                           ("read", self.NAMES[2]), ("base_imu", self.NAMES[3]), ("command", self.NAMES[7])):
+            setattr(gimbal, attr, self.timed(name, getattr(gimbal, attr)))
+        return gimbal
+
+    def wrap_controller(self, controller):
+        controller.solve = self.timed(self.NAMES[5], controller.solve)
+        controller.filter.track = self.timed(self.NAMES[6], controller.filter.track)
+        mode = controller._pending[0]
+        mode.update = self.timed(self.NAMES[4], mode.update)
+        from quatgimbal.control import record
+
+        if not hasattr(record.RunRecord, "_bench_write"):
+            record.RunRecord._bench_write = record.RunRecord.write
+        stages = self
+
+        def write(rec, *args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return record.RunRecord._bench_write(rec, *args, **kwargs)
+            finally:
+                stages.total[stages.NAMES[8]] += time.perf_counter() - t0
+
+        record.RunRecord.write = write
+
+
+def bench_simulator() -> str:
+    from quatgimbal.config import load_trajectory
+    from quatgimbal.kinematics import Chain
+    from quatgimbal.trajectory import joint_trajectory
+
+    cfg = config.load(SIM)
+    chain = Chain.from_config(cfg)
+    demo = joint_trajectory(load_trajectory(ROOT / "configs/trajectories/demo.toml", chain=chain), chain, RATE)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        follow_run(cfg, tmp / "warm", sines())  # warm-up: imports, model compile
+        cases = [("follow, base moving, with the record", lambda: follow_run(cfg, tmp / "a", sines())),
+                 ("follow, base moving, no record", lambda: follow_run(cfg, None, sines())),
+                 ("follow, base still, with the record", lambda: follow_run(cfg, tmp / "c", None))]
+        for label, fn in cases:
+            walls = [fn() for _ in range(RUNS)]
+            wall = statistics.median(walls)
+            rows.append((label, SECONDS, wall))
+        playback = [playback_run(cfg, demo, chain, tmp / "p") for _ in range(RUNS)]
+        wall = statistics.median(w for w, _ in playback)
+        rows.append(("planned playback of demo.toml (trajectory mode), with the record", playback[0][1], wall))
+        stages = Stages()
+        timed_wall = follow_run(cfg, tmp / "s", sines(), stages)
+    ticks = int(SECONDS * RATE) + 1
+    lines = [f"Machine: {machine()}. `sim-3axis`, {RATE:.0f} Hz control, 1 kHz physics, {SECONDS:.0f} s of gimbal "
+             f"time per run, median of {RUNS} runs; base motion = roll 10° at 0.5 Hz + pitch 5° at 1 Hz + yaw 20° "
+             f"at 0.2 Hz.", "",
+             "| case | gimbal time | wall time | real time × | µs per tick |", "|---|---:|---:|---:|---:|"]
+    for label, sim_s, wall in rows:
+        lines.append(f"| {label} | {sim_s:.2f} s | {wall:.3f} s | {sim_s / wall:.1f}× | "
+                     f"{wall / (sim_s * RATE) * 1e6:.1f} |")
+    lines += ["", f"Cost per stage of a tick (follow, base moving, with the record; one run with every stage "
+                  f"timed, {timed_wall:.3f} s wall with the timing itself):", "",
+              "| stage | µs per tick | share |", "|---|---:|---:|"]
+    timed_total = sum(stages.total.values())
+    for name, total in stages.total.items():
+        lines.append(f"| {name} | {total / ticks * 1e6:.1f} | {100 * total / timed_wall:.0f} % |")
+    rest = timed_wall - timed_total
+    lines.append(f"| the rest (loop, commands, the tick's data, orientations for the record) | "
+                 f"{rest / ticks * 1e6:.1f} | {100 * rest / timed_wall:.0f} % |")
+    return "\n".join(lines)
+
+
+def bench_bus() -> str:
+    from dataclasses import replace
+
+    from bench_bus import EmulatorProcess, bus_limit_hz, periods_ours
+
+    from quatgimbal.control.controller import Controller
+    from quatgimbal.control.modes import LookAtMode, RateMode
+    from quatgimbal.dynamixel.backend import FEEDBACK_SIZE, DynamixelGimbal
+
+    import os
+
+    baud = 1_000_000
+    load = os.getloadavg()[0]
+    rows = []
+    for fast in (True, False):
+        limit = bus_limit_hz(3, FEEDBACK_SIZE, fast, baud)
+        emulator = EmulatorProcess(baud, wire_timing=True)
+        try:
+            cfg = config.load(DXL)
+            cfg = replace(cfg, backend=replace(cfg.backend, baud=baud, fast_read="on" if fast else "off", retries=20))
+            gimbal = DynamixelGimbal(cfg, port=emulator.port)
+            try:
+                periods_ours(gimbal, 50)  # warm-up
+                alone = 1.0 / statistics.median([float(periods_ours(gimbal, 400).mean()) for _ in range(3)])
+                for label, make in (("rate (base frame, 20°/s yaw)",
+                                     lambda: RateMode((math.radians(20.0), 0.0, 0.0), timeout_s=10.0, frame="base")),
+                                    ("look_at (base frame)", lambda: LookAtMode([3.0, 1.0, -1.0], frame="base"))):
+                    rates = []
+                    for _ in range(3):
+                        controller = Controller(gimbal, cfg, limit, mode=make())
+                        t0 = time.perf_counter()
+                        result = controller.run_for(2.0)
+                        rates.append(result.ticks / (time.perf_counter() - t0))
+                    rate = statistics.median(rates)
+                    rows.append((label, "Fast Sync Read" if fast else "Sync Read", limit, rate, alone))
+            finally:
+                gimbal.close()
+        finally:
+            emulator.close()
+    lines = [f"Machine: {machine()}, load average {load:.1f} at the start. Emulator in its own process with wire "
+             f"timing on, 1 Mbps, 3 × XM430; the controller asked for the bus limit; loop rate = ticks / wall time "
+             f"over 2 s, median of 3. Backend alone = `command` + `read` back to back (bench_bus's loop), measured "
+             f"just before on the same emulator.", "",
+             "| mode | read | bus limit | loop rate kept | of the limit | backend alone | controller / backend |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for label, read, limit, rate, alone in rows:
+        lines.append(f"| {label} | {read} | {limit:.0f} Hz | {rate:.0f} Hz | {100 * rate / limit:.0f} % | "
+                     f"{alone:.0f} Hz | {rate / alone:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    markdown = ["## Live controller (`quatgimbal.control.controller`)", "", "### Simulator", "", bench_simulator(),
+                "", "### Dynamixel bus (emulator)", "", bench_bus()]
+    write_section("bench_control", "\n".join(markdown))
+
+
+if __name__ == "__main__":
+    main()
