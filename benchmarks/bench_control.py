@@ -57,11 +57,11 @@ def follow_run(cfg, out, motion, stages=None) -> float:
         controller = Controller(target, cfg, RATE, out=out, base_motion=motion, mode=FollowMode(tau_s=1.0))
         if stages is not None:
             stages.wrap_controller(controller)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = controller.run_for(SECONDS)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     assert result.stopped_by == "end" and result.ticks == int(SECONDS * RATE) + 1, result
-    return wall
+    return wall, cpu
 
 
 def playback_run(cfg, joint_traj, chain, out) -> tuple[float, float]:
@@ -69,9 +69,9 @@ def playback_run(cfg, joint_traj, chain, out) -> tuple[float, float]:
     from quatgimbal.sim.backend import SimGimbal
 
     with SimGimbal(cfg) as gimbal:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = run(joint_traj, gimbal, chain, RATE, out=out, config=cfg)
-        return time.perf_counter() - t0, result.duration + 0.25
+        return time.perf_counter() - t0, time.process_time() - c0, result.duration + 0.25
 
 
 class Stages:
@@ -128,6 +128,9 @@ def bench_simulator() -> str:
     from quatgimbal.kinematics import Chain
     from quatgimbal.trajectory import joint_trajectory
 
+    import os
+
+    load = os.getloadavg()[0]
     cfg = config.load(SIM)
     chain = Chain.from_config(cfg)
     demo = joint_trajectory(load_trajectory(ROOT / "configs/trajectories/demo.toml", chain=chain), chain, RATE)
@@ -139,22 +142,23 @@ def bench_simulator() -> str:
                  ("follow, base moving, no record", lambda: follow_run(cfg, None, sines())),
                  ("follow, base still, with the record", lambda: follow_run(cfg, tmp / "c", None))]
         for label, fn in cases:
-            walls = [fn() for _ in range(RUNS)]
-            wall = statistics.median(walls)
-            rows.append((label, SECONDS, wall))
+            times = [fn() for _ in range(RUNS)]
+            rows.append((label, SECONDS, statistics.median(w for w, _ in times), statistics.median(c for _, c in times)))
         playback = [playback_run(cfg, demo, chain, tmp / "p") for _ in range(RUNS)]
-        wall = statistics.median(w for w, _ in playback)
-        rows.append(("planned playback of demo.toml (trajectory mode), with the record", playback[0][1], wall))
+        rows.append(("planned playback of demo.toml (trajectory mode), with the record", playback[0][2],
+                     statistics.median(w for w, _, _ in playback), statistics.median(c for _, c, _ in playback)))
         stages = Stages()
-        timed_wall = follow_run(cfg, tmp / "s", sines(), stages)
+        timed_wall, _ = follow_run(cfg, tmp / "s", sines(), stages)
     ticks = int(SECONDS * RATE) + 1
-    lines = [f"Machine: {machine()}. `sim-3axis`, {RATE:.0f} Hz control, 1 kHz physics, {SECONDS:.0f} s of gimbal "
-             f"time per run, median of {RUNS} runs; base motion = roll 10° at 0.5 Hz + pitch 5° at 1 Hz + yaw 20° "
-             f"at 0.2 Hz.", "",
-             "| case | gimbal time | wall time | real time × | µs per tick |", "|---|---:|---:|---:|---:|"]
-    for label, sim_s, wall in rows:
-        lines.append(f"| {label} | {sim_s:.2f} s | {wall:.3f} s | {sim_s / wall:.1f}× | "
-                     f"{wall / (sim_s * RATE) * 1e6:.1f} |")
+    lines = [f"Machine: {machine()}, load average {load:.1f} at the start (a shared machine: the wall-clock "
+             f"figures fall with the load; the CPU time of the process is what the loop itself costs). "
+             f"`sim-3axis`, {RATE:.0f} Hz control, 1 kHz physics, {SECONDS:.0f} s of gimbal time per run, median "
+             f"of {RUNS} runs; base motion = roll 10° at 0.5 Hz + pitch 5° at 1 Hz + yaw 20° at 0.2 Hz.", "",
+             "| case | gimbal time | wall time | real time × (wall) | CPU time | real time × (CPU) | µs CPU per tick |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for label, sim_s, wall, cpu in rows:
+        lines.append(f"| {label} | {sim_s:.2f} s | {wall:.3f} s | {sim_s / wall:.1f}× | {cpu:.3f} s | "
+                     f"{sim_s / cpu:.1f}× | {cpu / (sim_s * RATE) * 1e6:.1f} |")
     lines += ["", f"Cost per stage of a tick (follow, base moving, with the record; one run with every stage "
                   f"timed, {timed_wall:.3f} s wall with the timing itself):", "",
               "| stage | µs per tick | share |", "|---|---:|---:|"]

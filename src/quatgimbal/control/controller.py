@@ -28,10 +28,8 @@ is closed with ``summary.json``. The controller sees only the ``Gimbal`` interfa
 from __future__ import annotations
 
 import math
-import signal
 import threading
 import time
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -43,6 +41,7 @@ from ..gimbal import Gimbal
 from .modes.base import Mode, Target, Tick
 from .fastmath import joint_rates3, qconj, qmul, qrot
 from .setpoint import SetpointFilter
+from .stopping import Terminated, apply_policy, save_traceback, signals_as_exceptions, signals_deferred
 from .summary import RunResult, TrackingError, jsonable_report, run_summary
 
 #: |det| of the joint axes below which joint rates come from damped least squares (as
@@ -54,10 +53,6 @@ MISSED_FRACTION = 0.5  # a tick that starts later than half a period is a missed
 MAX_JUMP = 0.5
 #: mode names that work without a base attitude, for the error message
 BASE_FRAME_MODES = "trajectory, home, retract, rate and look_at with frame = \"base\""
-
-
-class Terminated(BaseException):
-    """SIGTERM or SIGHUP arrived: stop like Ctrl-C (``stopped_by: "terminated"``)."""
 
 
 @dataclass
@@ -239,7 +234,7 @@ class Controller:
         traceback_path = None
         wall_start = time.perf_counter()
         fault = None
-        with _signals_as_exceptions():
+        with signals_as_exceptions():
             try:
                 state = gimbal.read()
                 self.filter.reset(np.asarray(state.positions, float))
@@ -285,11 +280,11 @@ class Controller:
             except Exception as exc:  # any exception in the loop is a fault
                 stopped_by = f"error: {type(exc).__name__}: {exc}"
                 fault = exc
-                traceback_path = None if isinstance(exc, QuatgimbalError) else self._save_traceback(exc)
+                traceback_path = None if isinstance(exc, QuatgimbalError) else save_traceback(exc, self.out)
             finally:
-                with _signals_deferred():
+                with signals_deferred():
                     policy = self.on_fault if isinstance(fault, Exception) else self.on_exit
-                    stop_errors = _stop(gimbal, policy, fault if isinstance(fault, Exception) else None)
+                    stop_errors = apply_policy(gimbal, policy, fault if isinstance(fault, Exception) else None)
                     result = RunResult(folder=self.out, ticks=ticks, missed_ticks=missed, duration=self.elapsed,
                                        stopped_by=stopped_by, wall_time=time.perf_counter() - wall_start,
                                        stop_errors=stop_errors, traceback_path=traceback_path,
@@ -407,6 +402,7 @@ class Controller:
         """Joint target (rad) and rates (rad/s) for the camera at ``q`` turning at ``omega``."""
         chain = self.chain
         q_rel, w_rel = self.to_base(q, omega, frame, tick)
+        q_rel = np.array(q_rel, dtype=float)  # the chain's single-pose fast path takes a float64 array
         if self.limit_policy == "clamp":
             angles, report = chain.inverse(q_rel, near=tick.setpoint, policy="clamp", max_jump=MAX_JUMP)
             if report:
@@ -529,15 +525,6 @@ class Controller:
         summary.update(self.extra_summary(result) if callable(self.extra_summary) else self.extra_summary)
         return summary
 
-    def _save_traceback(self, exc: BaseException) -> Path | None:
-        folder = self.out if self.out is not None else Path.cwd()
-        path = folder / "traceback.txt"
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            path.write_text("".join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
-        except OSError:
-            return None
-        return path
 
 
 _IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -549,61 +536,3 @@ def _imu_attitude(gimbal):
         return imu.q, imu.gyro
 
     return attitude
-
-
-def _stop(gimbal, policy: str, faulted: Exception | None = None) -> list[str]:
-    """Apply a torque policy: "torque_off" releases every servo; "hold" keeps them holding
-    the present pose; "hold_others" (after a fault) holds the healthy servos and releases
-    the faulted ones where the backend can tell them apart (else it holds all). Returns
-    the errors met on the way (each also tried the next fallback: torque off)."""
-    errors = []
-    try:
-        if policy == "torque_off":
-            gimbal.torque(False)
-        elif faulted is not None:
-            gimbal.hold_healthy()
-        else:
-            gimbal.command(gimbal.read().positions)
-    except Exception as exc:  # recorded and reported, never swallowed
-        errors.append(f"{policy}: {type(exc).__name__}: {exc}")
-    return errors
-
-
-class _signals_as_exceptions:
-    """SIGTERM and SIGHUP raise :class:`Terminated` in the main thread while the loop runs
-    (Ctrl-C raises KeyboardInterrupt already). Elsewhere (another thread) nothing changes."""
-
-    SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
-
-    def __enter__(self):
-        self.saved = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
-                self.saved[sig] = signal.signal(sig, _raise_terminated)
-        return self
-
-    def __exit__(self, *exc):
-        for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
-        return False
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated(signal.Signals(signum).name)
-
-
-class _signals_deferred:
-    """While stopping, Ctrl-C / SIGTERM / SIGHUP are noted, not raised, so a second Ctrl-C
-    cannot cut the torque policy short."""
-
-    def __enter__(self):
-        self.saved = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT,) + _signals_as_exceptions.SIGNALS:
-                self.saved[sig] = signal.signal(sig, lambda *_: None)
-        return self
-
-    def __exit__(self, *exc):
-        for sig, handler in self.saved.items():
-            signal.signal(sig, handler)
-        return False
