@@ -213,3 +213,16 @@ def test_load_script_keeps_the_commands_in_order():
     script = load_script(ROOT / "configs" / "scripts" / "tour.toml")
     assert [t for t, _ in script.commands] == sorted(t for t, _ in script.commands)
     assert script.base is not None and len(script.base.waveforms) == 3
+
+
+def test_a_replay_records_the_log_time_of_each_tick(tmp_path, capsys):
+    log = ROOT / "tests" / "fixtures" / "logs" / "table_euler.tsv"
+    out = tmp_path / "run"
+    assert main(["replay", str(log), "--frame", "FLU->ENU", "--speed", "0.5", "--out", str(out)]) == 0
+    cols = read_run(out)
+    tracked = cols["t"] >= 0.0
+    t, source = cols["t"][tracked], cols["source_t"][tracked]
+    playing = t <= t[-1] - 0.3  # before the hold at the end
+    # half speed: one second of the log takes two of the replay
+    np.testing.assert_allclose(np.diff(source[playing]), 0.5 * np.diff(t[playing]), atol=1e-9)
+    assert np.all(np.diff(source) >= 0.0)

@@ -31,8 +31,9 @@ def open_for_run(args):
     return cfg, Chain.from_config(cfg), open_gimbal(cfg, **options)
 
 
-def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None):
-    """Open the gimbal, run ``trajectory`` with a progress bar, print the summary."""
+def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None, source_times=None):
+    """Open the gimbal, run ``trajectory`` with a progress bar, print the summary
+    (``source_times``: the log time of each sample, recorded as ``source_t``)."""
     from .paths import default_out
     from ..control.loop import run
     from .progress import ProgressBar
@@ -46,7 +47,7 @@ def play(trajectory, args, command: str, observers=(), extra_summary=None, out=N
         try:
             result = run(trajectory, gimbal, chain, args.rate, out=out, config=cfg,
                          observers=[o(gimbal) for o in observers], progress=bar,
-                         extra_summary=extra_summary)
+                         extra_summary=extra_summary, source_times=source_times)
         finally:
             bar.close()
     print_summary(result)

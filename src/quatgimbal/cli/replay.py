@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from .. import config as config_module
 from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
@@ -106,7 +108,11 @@ def _replay_payload(args, cfg, path, out: Path, policy: str, summary: dict) -> N
         return recorders[-1]
 
     try:
-        play(joint_traj, args, "replay", observers=[video] if args.video else (), extra_summary=summary, out=out)
+        # the log's time of each sample: a slowed-down replay stays aligned with the log
+        prepared = summary["replay"]["prepare"]
+        source_times = prepared["log_span_s"][0] + np.asarray(joint_traj.tau, float) * prepared["speed"]
+        play(joint_traj, args, "replay", observers=[video] if args.video else (), extra_summary=summary, out=out,
+             source_times=source_times)
     finally:
         for recorder in recorders:
             recorder.close()
