@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import quaternion as quat
+from .fastmath import qconj, qmul
 
 
 @dataclass
@@ -58,7 +59,9 @@ class TrackingError:
             a = quat.rotate(target_q, self.forward)
             b = quat.rotate(meas_q, self.forward)
             return math.degrees(math.atan2(np.linalg.norm(np.cross(a, b)), float(np.dot(a, b))))
-        return math.degrees(quat.angle_between(target_q, meas_q))
+        # the angle of conj(target) ⊗ meas, in plain floats (the loop's hot path)
+        x, y, z, w = qmul(qconj(target_q), meas_q)
+        return math.degrees(2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w)))
 
 
 def jsonable_report(report) -> dict:
