@@ -168,6 +168,10 @@ def bench_simulator() -> str:
     rest = timed_wall - timed_total
     lines.append(f"| the rest (loop, commands, the tick's data, orientations for the record) | "
                  f"{rest / ticks * 1e6:.1f} | {100 * rest / timed_wall:.0f} % |")
+    _, sim_s, wall, cpu = rows[0]
+    met = "met" if sim_s / wall >= 60 else "not met"
+    lines += ["", f"Goal: follow mode at 500 Hz with the record >= 60x real time: {met} here ({sim_s / wall:.1f}x wall, "
+                  f"{sim_s / cpu:.1f}x of the process's CPU time, at load {load:.1f})."]
     return "\n".join(lines)
 
 
@@ -219,6 +223,10 @@ def bench_bus() -> str:
     for label, read, limit, rate, alone in rows:
         lines.append(f"| {label} | {read} | {limit:.0f} Hz | {rate:.0f} Hz | {100 * rate / limit:.0f} % | "
                      f"{alone:.0f} Hz | {rate / alone:.2f} |")
+    best = max(rate / limit for _, _, limit, rate, _ in rows)
+    met = "met" if best >= 0.6 else "not met"
+    lines += ["", f"Goal: a live mode keeps >= 60% of the bus limit at 1 Mbps: {met} here (best {100 * best:.0f} %, "
+                  f"at load {load:.1f}); the column controller / backend is the controller's own share."]
     return "\n".join(lines)
 
 

@@ -1,19 +1,27 @@
 """The online setpoint filter: every joint command stays within its angle, rate,
 acceleration and jerk limits, whatever the target does.
 
-Each tick the filter gets a joint-space target (angles in rad and, optionally, rates in
-rad/s) and returns the next setpoint one control period ahead: position, velocity and
-acceleration of a jerk-limited motion that starts from the filter's own state (Ruckig's
-online interface). A new target or a mode switch therefore never jumps: the motion
-bends from where the joints are going toward where they should go.
+Each tick the filter gets a joint-space target and returns the next setpoint, one
+control period ahead: position, velocity and acceleration of a jerk-limited motion that
+starts from the filter's own state. A new target or a mode switch therefore never
+jumps: the motion bends from where the joints are going toward where they should go.
 
-A moving target (a live mode) is given as its state ``horizon`` ahead (two periods) and
-the filter is asked to arrive no sooner than that: a target it can follow is then
-tracked exactly, and one it cannot (a jump, a mode switch, a motion beyond the limits)
-is reached as fast as the limits allow. Planned trajectories are already within the
-limits; their samples bypass the filter (:meth:`SetpointFilter.follow`) so they are
-played exactly, and the filter continues from the sample's state when the next mode
-takes over.
+- A moving target (a live mode: its angles, rates and acceleration now) is followed by
+  :meth:`SetpointFilter.track`: near it, a linear law on the jerk (a triple pole at
+  ``BANDWIDTH``, the target's rate and acceleration fed forward) tracks it without lag
+  or chatter, braking ahead of the rate and acceleration limits; far from it (more than
+  ``FAR_POSITION``: a jump, a mode switch) Ruckig's online, time-optimal motion toward
+  its position takes over until it is near again. (A time-optimal chase of a moving
+  target state chatters, and one to a state ahead of it can start with a run-up
+  backwards; the tracking law does neither.)
+- A pose (home, retract, the approach to a trajectory) is reached by :meth:`step`:
+  Ruckig, all joints arriving together, gentle (``POSE_ACCEL_PER_RATE``).
+- Planned trajectories are already within the limits; their samples bypass the filter
+  (:meth:`follow`) so they are played exactly, and the filter continues from the
+  sample's state when the next mode takes over.
+
+Ruckig (community edition) knows no position limits: targets are clamped into the joint
+limits, and a setpoint that could not brake in time stops at the limit (counted).
 """
 
 from __future__ import annotations

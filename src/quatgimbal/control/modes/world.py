@@ -19,9 +19,9 @@ ZERO3 = np.zeros(3)
 
 class FollowMode(Mode):
     """Roll and pitch held to the horizon (world); the camera heading follows the base
-    heading: d(yaw_cam)/dt = dz(yaw_base − yaw_cam) / τ. ``tau_s`` (s),
-    ``yaw_deadband`` (rad), ``pitch`` (rad, held; default: the camera's pitch when the
-    mode starts is NOT kept, the horizon 0 is)."""
+    heading: d(yaw_cam)/dt = dz(yaw_base − yaw_cam) / τ with dz(e) = sign(e)·max(|e| −
+    band, 0). ``tau_s`` (s), ``yaw_deadband`` (rad), ``pitch`` (rad: the pitch held,
+    default 0 = the horizon). The heading starts from the camera's when the mode starts."""
 
     name, frame = "follow", "world"
 
