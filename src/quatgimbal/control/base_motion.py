@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import quaternion as quat
+from .fastmath import qconj, qrot
 from .modes.base import from_zyx, zyx_omega
 
 AXES = ("yaw", "pitch", "roll")
@@ -81,8 +82,7 @@ class ScriptedBaseMotion:
     def at(self, t: float):
         (yaw, pitch, roll), rates = self.angles(t)
         q = from_zyx(yaw, pitch, roll)
-        omega_world = zyx_omega(yaw, pitch, rates)
-        return q, quat.rotate(quat.conjugate(q), omega_world)
+        return q, qrot(qconj(q), zyx_omega(yaw, pitch, rates))
 
     def describe(self) -> list[dict]:
         return [{"axis": w.axis, "kind": w.kind, "amplitude_deg": math.degrees(w.amplitude),

@@ -387,7 +387,9 @@ class Controller:
         self.filter_finished = f.finished
         if f.clamped:
             self.clamped_ticks += 1
-        return np.array(p), np.array(v)
+        if f.limited:
+            self.limited_ticks += 1
+        return p, v  # lists of floats: the backends and the record take them as they are
 
     def to_base(self, q, omega, frame: str, tick: Tick):
         """An orientation and rate in ``frame`` as the camera's in the base frame."""
@@ -411,6 +413,7 @@ class Controller:
             angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
         if w_rel is None:
             return angles, None
+        w_rel = np.asarray(w_rel, dtype=float)
         rates = joint_rates3(self._axes, angles.tolist(), w_rel.tolist(), JOINT_RATES_MIN_DET) if chain.n == 3 else None
         if rates is None:  # a pan-tilt, or near gimbal lock: damped least squares
             rates = chain.joint_rates(angles, w_rel, least_squares=True)
@@ -497,7 +500,8 @@ class Controller:
                          moving=target.moving, tracked=target.tracking, base_q=base_q, mode=mode.name,
                          source_t=target.source_t)
         if self.observers:
-            data = TickData(t, self.elapsed, mode.name, np.asarray(target_q, float), cmd, rates, state,
+            data = TickData(t, self.elapsed, mode.name, np.asarray(target_q, float), np.asarray(cmd, float),
+                            np.asarray(rates, float), state,
                             np.asarray(meas_q, float), np.asarray(base_q, float), target.status)
             for observer in self.observers:
                 observer(data)

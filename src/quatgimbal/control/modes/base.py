@@ -111,22 +111,23 @@ def zyx(q) -> tuple[float, float, float]:
     return yaw, pitch, roll
 
 
-def from_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """The quaternion (x, y, z, w) of ZYX Euler angles (rad): Rz(yaw) Ry(pitch) Rx(roll)."""
+def from_zyx(yaw: float, pitch: float, roll: float) -> tuple:
+    """The quaternion (x, y, z, w) of ZYX Euler angles (rad): Rz(yaw) Ry(pitch) Rx(roll),
+    as a tuple of floats (the loop's hot path)."""
     cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
     cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    return np.array((cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
-                     sy * cp * cr - cy * sp * sr, cy * cp * cr + sy * sp * sr))
+    return (cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr, cy * cp * cr + sy * sp * sr)
 
 
-def zyx_omega(yaw: float, pitch: float, rates) -> np.ndarray:
+def zyx_omega(yaw: float, pitch: float, rates) -> tuple:
     """Angular velocity (rad/s, in the frame the angles are given in) of ZYX angle rates
     (yaw', pitch', roll') at (yaw, pitch)."""
     dy, dp, dr = rates
     cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
     # ω = ψ' z + θ' Rz(ψ) y + φ' Rz(ψ) Ry(θ) x
-    return np.array((-sy * dp + cy * cp * dr, cy * dp + sy * cp * dr, dy - sp * dr))
+    return (-sy * dp + cy * cp * dr, cy * dp + sy * cp * dr, dy - sp * dr)
 
 
 def wrap(angle: float) -> float:
