@@ -194,7 +194,9 @@ def bench_bus() -> str:
         emulator = EmulatorProcess(baud, wire_timing=True)
         try:
             cfg = config.load(DXL)
-            cfg = replace(cfg, backend=replace(cfg.backend, baud=baud, fast_read="on" if fast else "off", retries=20))
+            # a watchdog of 1 s: between two controllers on a busy machine the bus may rest over 100 ms
+            cfg = replace(cfg, backend=replace(cfg.backend, baud=baud, fast_read="on" if fast else "off", retries=20,
+                                               bus_watchdog_ms=1000))
             gimbal = DynamixelGimbal(cfg, port=emulator.port)
             try:
                 periods_ours(gimbal, 50)  # warm-up

@@ -278,6 +278,7 @@ def test_switching_between_every_pair_of_modes_stays_within_the_limits(cfg, tmp_
             controller.schedule(k * dwell, make_mode(name))
         result = controller.run_for(len(walk) * dwell)
     assert result.stopped_by == "end"
+    assert 0 < result.limited_ticks < result.ticks  # the jumps of a switch were shaped by the limits
     cols = read_run(tmp_path / "run")
     assert len(set(cols["mode"])) == len(ALL_MODES)
     dt = 1.0 / RATE
