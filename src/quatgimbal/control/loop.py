@@ -32,8 +32,11 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
     ``rate_hz`` is the control rate. ``observers`` are called each tick as
     ``f(t, state, cmd)`` (e.g. a video recorder), ``tick_observers`` as ``f(TickData)``.
     ``out`` is the record folder (None: no record). ``on_exit`` / ``on_fault`` /
-    ``approach_rate`` override ``config.safety``. ``source_times`` (s, one per sample of
+    ``approach_rate`` override ``config.safety``; ``config`` defaults to the one the backend was
+    opened with. ``source_times`` (s, one per sample of
     a JointTrajectory): recorded as ``source_t`` (replays). ``progress(t, total)``."""
+    if config is None:  # the config the backend was opened with
+        config = getattr(gimbal, "config", None) or getattr(gimbal, "cfg", None)
     if config is None:
         raise ValueError("run: config is required (joint limits, jerk limits, torque policies)")
     mode = TrajectoryMode(trajectory, source_times=source_times, align_time=True)
