@@ -51,10 +51,12 @@ def main(argv=None) -> int:
         _stop_errors(exc)
         return EXIT_ERROR
     except KeyboardInterrupt as exc:
+        _ignore_further_signals()  # a second Ctrl-C while exiting must not cut the exit short
         print("\nquatgimbal: interrupted; gimbal stopped, record closed", file=sys.stderr)
         _stop_errors(exc)
         return EXIT_INTERRUPT
     except Terminated as exc:
+        _ignore_further_signals()
         print(f"quatgimbal: terminated ({exc}); gimbal stopped, record closed", file=sys.stderr)
         _stop_errors(exc)
         return EXIT_TERMINATED
@@ -66,6 +68,14 @@ def main(argv=None) -> int:
               f"traceback saved to {saved})", file=sys.stderr)
         _stop_errors(exc)
         return EXIT_FAULT
+
+
+def _ignore_further_signals() -> None:
+    import signal
+
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
 
 
 def _stop_errors(exc: BaseException) -> None:
