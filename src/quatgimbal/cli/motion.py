@@ -33,9 +33,11 @@ def open_for_run(args):
     return cfg, Chain.from_config(cfg), open_gimbal(cfg, **options)
 
 
-def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None, look_distance=1.0):
+def play(trajectory, args, command: str, observers=(), extra_summary=None, out=None, look_distance=1.0,
+         source_times=None):
     """Open the gimbal, run ``trajectory`` with a progress bar (and the views the flags ask
-    for, see :mod:`quatgimbal.cli.views`), print the summary."""
+    for, see :mod:`quatgimbal.cli.views`), print the summary (``source_times``: the log time
+    of each sample, recorded as ``source_t``)."""
     from .paths import record_folder
     from ..control.loop import run
     from .progress import ProgressBar
@@ -52,7 +54,7 @@ def play(trajectory, args, command: str, observers=(), extra_summary=None, out=N
         try:
             result = run(trajectory, gimbal, chain, args.rate, out=out, config=cfg,
                          observers=[o(gimbal) for o in observers] + views.observers(gimbal), progress=bar,
-                         extra_summary=extra_summary)
+                         extra_summary=extra_summary, source_times=source_times)
             completed = True
         finally:
             bar.close()
@@ -80,11 +82,14 @@ def move(args):
     from .. import trajectory as tr
 
     def build(chain):
-        # Planned from the zero pose's orientation; the loop's approach joins it to the
-        # present pose, so the move itself always starts from rest at q0.
-        q1 = target_from_args(args, chain)
-        q0 = chain.forward(np.zeros(chain.n))
-        return tr.Move(q0, q1, _timing(args, q0, q1))
+        target = target_from_args(args, chain)
+
+        def plan(controller, start):
+            # from the present orientation: a move from 40° to 45° turns 5°, never via zero
+            q0 = chain.forward(start)
+            return tr.Move(q0, target, _timing(args, q0, target))
+
+        return plan
 
     look_distance = float(np.linalg.norm(args.look_at)) if args.look_at is not None else 1.0
     play(build, args, "move", look_distance=look_distance)

@@ -8,13 +8,15 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .. import config as config_module
 from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
 from ..logs.prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES
 from .options import add_run_options
-from .output import cli_advice
+from .output import cli_advice, print_rows
 from .paths import config_path, record_folder
 
 
@@ -103,7 +105,11 @@ def _replay_payload(args, cfg, path, out: Path, policy: str, summary: dict) -> N
         return recorders[-1]
 
     try:
-        play(joint_traj, args, "replay", observers=[video] if args.video else (), extra_summary=summary, out=out)
+        # the log's time of each sample: a slowed-down replay stays aligned with the log
+        prepared = summary["replay"]["prepare"]
+        source_times = prepared["log_span_s"][0] + np.asarray(joint_traj.tau, float) * prepared["speed"]
+        play(joint_traj, args, "replay", observers=[video] if args.video else (), extra_summary=summary, out=out,
+             source_times=source_times)
     finally:
         for recorder in recorders:
             recorder.close()
@@ -125,10 +131,11 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
                           f"config has backend.kind = {cfg.backend.kind!r}. Use a sim config, e.g. "
                           f"configs/sim-3axis.toml, or --mode payload")
     chain = Chain.from_config(cfg)
+    n = chain.n
     runs = {}
 
     def with_comparison(run: BaseRun) -> dict:
-        stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, chain.n == 2)
+        stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, n == 2)
         return {**extra_summary, "replay": {**extra_summary.get("replay", {}), "stabilization": stabilization}}
 
     recorder = views = None
@@ -148,8 +155,8 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
                 observers.append(recorder)
             completed = False
             try:
-                runs[name] = run_base(gimbal, chain, path, args.rate, stabilize=args.stabilize, hold=hold,
-                                      policy=policy, out=out / "unstabilized" if hold else out, config=cfg,
+                runs[name] = run_base(gimbal, cfg, path, args.rate, stabilize=args.stabilize, hold=hold,
+                                      policy=policy, out=out / "unstabilized" if hold else out,
                                       progress=bar, observers=observers,
                                       extra_summary=extra_summary if hold else with_comparison)
                 completed = True
@@ -159,7 +166,7 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
                     recorder.close()
                 if views is not None:
                     views.finish(out, completed=completed)
-    result = comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, chain.n == 2)
+    result = comparison(runs["unstabilized"], runs["stabilized"], args.stabilize, n == 2)
     print_comparison(result, runs["stabilized"])
     if recorder is not None:
         print(f"  video: {recorder.path} ({recorder.frames} frames)")
@@ -185,9 +192,7 @@ def print_comparison(c: dict, run: BaseRun) -> None:
     if c["clamped_ticks"] or c["rate_limited_ticks"]:
         rows.append(("joint limits", f"clamped in {c['clamped_ticks']} ticks, rate-limited in "
                                      f"{c['rate_limited_ticks']} of {c['ticks']}"))
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"  {key:<{width}}  {value}")
+    print_rows(rows)
 
 
 def register(sub) -> None:
