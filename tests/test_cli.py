@@ -174,8 +174,8 @@ def test_run_writes_a_plot(tmp_path, capsys):
 
 def test_a_failed_run_leaves_no_empty_default_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["move", "--euler", "0", "0", "170"]) == 2  # roll 170° is out of reach: found after the folder
-    assert "out of reach" in capsys.readouterr().err
+    assert main(["move", "--look-at", "0", "0", "0"]) == 2  # found after the folder was made
+    assert "--look-at: expected a non-zero direction" in capsys.readouterr().err
     assert list((tmp_path / "runs").iterdir()) == []
 
 
