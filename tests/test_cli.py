@@ -112,9 +112,81 @@ def test_ctrl_c_stops_cleanly_with_the_record_closed(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130
-    assert "interrupted" in err and "Traceback" not in err
+    assert "Traceback" not in err
+    assert f"quatgimbal: run interrupted; gimbal stopped as the config's safety.on_exit says; the record so far " \
+           f"(run.csv, summary.json) is in {out}" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stopped_by"] == "interrupt"
     rows = (out / "run.csv").read_text().splitlines()
     assert summary["ticks_recorded"] == len(rows) - 1 >= 99  # the test waited for 100 lines
     assert all(len(r.split(",")) == len(rows[0].split(",")) for r in rows)
+
+
+def test_config_by_shipped_name_and_configs_copy(capsys, tmp_path):
+    assert main(["configs"]) == 0
+    listing = capsys.readouterr().out
+    assert "sim-3axis" in listing and "quaternions" in listing and "pan_tilt_xl430" in listing
+    dest = tmp_path / "mine.toml"
+    assert main(["configs", "copy", "sim-3axis", str(dest)]) == 0
+    assert dest.read_text() == (ROOT / "configs" / "sim-3axis.toml").read_text()
+    capsys.readouterr()
+    assert main(["configs", "copy", "sim-3axis", str(dest)]) == 2
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main(["configs", "copy", "nothing-of-that-name", str(dest)]) == 2
+    assert "no shipped config or trajectory 'nothing-of-that-name'" in capsys.readouterr().err
+    assert main(["run", "quaternions", "--config", "sim-pan-tilt", "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "summary.json").exists()
+    assert main(["move", "--euler", "1", "0", "0", "--config", "sim-9axis"]) == 2
+    assert "no shipped config of that name (shipped: dxl-3axis-xm430" in capsys.readouterr().err
+
+
+def interrupt_when(proc, ready, timeout: float = 60.0) -> str:
+    """Send Ctrl-C (SIGINT) to ``proc`` once ``ready()``; returns its stderr."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not ready():
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    return err
+
+
+def test_ctrl_c_during_demo_leaves_a_playable_video_or_none(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    out = tmp_path / "demo"
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen([sys.executable, "-m", "quatgimbal.cli", "demo", "--out", str(out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "run.csv"
+    err = interrupt_when(proc, lambda: csv.exists() and len(csv.read_text().splitlines()) > 60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert f"the record so far (run.csv, summary.json) is in {out}" in err
+    video = out / "video.mp4"
+    if video.exists():  # finished with the frames so far: it plays
+        frames = imageio.mimread(video, memtest=False)
+        assert len(frames) >= 1 and frames[0].shape[1] == 640
+
+
+def test_run_writes_a_plot(tmp_path, capsys):
+    assert main(["run", "quaternions", "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "plot.png").stat().st_size > 10_000
+    assert f"plot: {tmp_path / 'r' / 'plot.png'}" in capsys.readouterr().out
+
+
+def test_a_failed_run_leaves_no_empty_default_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["move", "--look-at", "0", "0", "0"]) == 2  # found after the folder was made
+    assert "--look-at: expected a non-zero direction" in capsys.readouterr().err
+    assert list((tmp_path / "runs").iterdir()) == []
+
+
+def test_the_ctrl_c_line_fits_the_command(tmp_path):
+    import argparse
+
+    from quatgimbal.cli.app import interrupted
+
+    assert interrupted(argparse.Namespace(command="scan")) == "scan interrupted; nothing was written to the servos"
+    assert "run it again" in interrupted(argparse.Namespace(command="reboot"))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    line = interrupted(argparse.Namespace(command="move", record_folder=empty))
+    assert line == "move interrupted before the run started; nothing was recorded" and not empty.exists()

@@ -15,13 +15,14 @@ import importlib
 import sys
 
 from ..errors import QuatgimbalError
+from .output import cli_advice
 
 EXIT_ERROR = 2
 EXIT_INTERRUPT = 130
 EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process ended by it
 EXIT_FAULT = 1
 #: the modules of this package that add commands, in --help order
-COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "bringup", "calibrate", "replay")
+COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "bringup", "calibrate", "replay", "configs")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +40,15 @@ def _version() -> str:
     return __version__
 
 
+#: what Ctrl-C means for the commands that keep no record
+INTERRUPTED = {
+    "scan": "scan interrupted; nothing was written to the servos",
+    "reboot": "reboot interrupted; run it again to check every servo's Hardware Error Status",
+    "emulate": "emulator stopped",
+    "view": "viewer closed",
+}
+
+
 def main(argv=None) -> int:
     from ..control.controller import Terminated
 
@@ -47,12 +57,13 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except (QuatgimbalError, ValueError) as exc:  # ValueError: the core's input validation
-        print(f"quatgimbal: error: {exc}", file=sys.stderr)
+        _remove_if_empty(getattr(args, "record_folder", None))
+        print(f"quatgimbal: error: {cli_advice(str(exc), args.command)}", file=sys.stderr)
         _stop_errors(exc)
         return EXIT_ERROR
     except KeyboardInterrupt as exc:
         _ignore_further_signals()  # a second Ctrl-C while exiting must not cut the exit short
-        print("\nquatgimbal: interrupted; gimbal stopped, record closed", file=sys.stderr)
+        print(f"\nquatgimbal: {interrupted(args)}", file=sys.stderr)
         _stop_errors(exc)
         return EXIT_INTERRUPT
     except Terminated as exc:
@@ -82,6 +93,27 @@ def _stop_errors(exc: BaseException) -> None:
     """What failed while the torque policy was applied (the controller attaches it)."""
     for line in getattr(exc, "quatgimbal_stop_errors", ()):
         print(f"quatgimbal: error while stopping: {line}", file=sys.stderr)
+
+
+def interrupted(args) -> str:
+    """The Ctrl-C line of ``args.command``: where its record is, if it keeps one."""
+    if args.command in INTERRUPTED:
+        return INTERRUPTED[args.command]
+    folder = getattr(args, "record_folder", None)
+    if folder is None or not (folder / "run.csv").exists():
+        _remove_if_empty(folder)
+        return f"{args.command} interrupted before the run started; nothing was recorded"
+    return (f"{args.command} interrupted; gimbal stopped as the config's safety.on_exit says; the record so far "
+            f"(run.csv, summary.json) is in {folder}")
+
+
+def _remove_if_empty(folder) -> None:
+    """A record folder made for a run that never wrote anything goes again."""
+    if folder is not None:
+        try:
+            folder.rmdir()
+        except OSError:
+            pass  # not empty (or gone): keep it
 
 
 if __name__ == "__main__":

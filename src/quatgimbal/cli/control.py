@@ -10,7 +10,7 @@ from .. import config as config_module
 from ..errors import ConfigError
 from .options import add_config
 from .output import print_rows
-from .paths import default_out, project_path
+from .paths import config_path, project_path, record_folder
 
 EXIT_BAD_COMMAND = 2
 
@@ -23,7 +23,7 @@ def control(args) -> int:
 
     if not args.duration > 0:
         raise ConfigError(f"--duration: expected a positive number of seconds, got {args.duration}")
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     script = load_script(project_path(args.script)) if args.script else None
     motion = _base_motion(args, cfg, script, load_base_script)
     options = {}
@@ -33,7 +33,7 @@ def control(args) -> int:
         options["port"] = args.port
     if args.realtime and cfg.backend.kind == "sim":
         options["realtime"] = True
-    out = Path(args.out or default_out("control"))
+    out = record_folder(args, "control")
     bar = ProgressBar("control")
     bad: list[str] = []
     with open_gimbal(cfg, **options) as gimbal:

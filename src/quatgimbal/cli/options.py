@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-DEFAULT_CONFIG = "configs/sim-3axis.toml"
+DEFAULT_CONFIG = "sim-3axis"
 
 
 def add_config(p, default=DEFAULT_CONFIG) -> None:
     """``--config``: the gimbal config TOML."""
-    p.add_argument("--config", default=default, help=f"gimbal config TOML (default: {default})")
+    p.add_argument("--config", default=default,
+                   help=f"gimbal config: a TOML file or a shipped config's name (`quatgimbal configs` lists "
+                        f"them; default: {default})")
 
 
 def add_run_options(p, command: str, out_default: str | None = None) -> None:
@@ -16,9 +18,16 @@ def add_run_options(p, command: str, out_default: str | None = None) -> None:
     from .views import add_view_options
 
     add_config(p)
-    p.add_argument("--out", default=out_default,
-                   help=f"record folder (default: {out_default or 'runs/' + command + '-<timestamp>'})")
+    add_out(p, command, out_default)
     p.add_argument("--rate", type=float, default=200.0, help="control rate in Hz (default 200)")
     p.add_argument("--port", help="serial port, overriding the config's (Dynamixel configs)")
     p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     add_view_options(p)
+
+
+def add_out(p, command: str, out_default: str | None = None) -> None:
+    """``--out`` and ``--force``: the record folder, and replacing the record it holds."""
+    p.add_argument("--out", default=out_default,
+                   help=f"record folder (default: a new {out_default or 'runs/' + command + '-<timestamp>'})")
+    p.add_argument("--force", action="store_true",
+                   help="replace the record --out holds (its run.csv, summary.json, plot.png, video.mp4)")

@@ -526,6 +526,9 @@ class Controller:
         summary["limit_policy"] = self.limit_policy
         if result.traceback_path is not None:
             summary["traceback"] = str(result.traceback_path)
+        bus = self.gimbal.bus_health() if hasattr(self.gimbal, "bus_health") else None
+        if bus:
+            summary["bus"] = bus  # per-servo bus health, where there is a bus
         summary.update(self.extra_summary(result) if callable(self.extra_summary) else self.extra_summary)
         return summary
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import os
 import termios
+import time
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -100,7 +101,8 @@ def latency_advice(port_name: str, adapter_ms: int, configured_ms: int, sysfs: P
 
 @dataclass
 class BusStats:
-    """Counters of one bus since it was opened (every retry counts its cause)."""
+    """Counters of one bus since it was opened (every retry counts its cause;
+    ``interrupted``: transactions cut short, e.g. by Ctrl-C, whose port state was reset)."""
 
     transactions: int = 0
     retries: int = 0
@@ -112,9 +114,37 @@ class BusStats:
     fast_sync_reads: int = 0
     sync_reads: int = 0
     sync_writes: int = 0
+    interrupted: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass
+class ServoHealth:
+    """One servo's bus health since the bus opened: ``transactions`` it was asked in,
+    ``retries`` (attempts after a failed one), ``timeouts`` (no reply), ``crc_errors`` (its
+    reply, or the instruction it heard, corrupted or cut short), ``worst_latency_ms`` (the
+    longest time from sending an instruction to its reply, retries not included)."""
+
+    transactions: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    crc_errors: int = 0
+    worst_latency_ms: float = 0.0
+
+    def note(self, attempt: int, outcome: str, latency_s: float) -> None:
+        """One attempt's ``outcome`` for this servo: "ok", "timeout" or a garbled kind."""
+        if attempt == 0:
+            self.transactions += 1
+        else:
+            self.retries += 1
+        if outcome == "ok":
+            self.worst_latency_ms = max(self.worst_latency_ms, latency_s * 1000.0)
+        elif outcome == "timeout":
+            self.timeouts += 1
+        else:
+            self.crc_errors += 1
 
 
 class Reply:
@@ -145,6 +175,8 @@ class Bus:
         self.retries = retries
         self.labels = dict(labels or {})
         self.stats = BusStats()
+        #: {servo ID: ServoHealth} of every servo a transaction addressed
+        self.health: dict[int, ServoHealth] = {}
         self.lost: str | None = None
         self._sdk = _import_sdk()
         self._port = None
@@ -234,9 +266,17 @@ class Bus:
             raise BackendError(self.lost)
         if self._port is None:
             raise BackendError(f"the bus {self.where()} is closed")
+        port = self._port
+        if port.is_using:
+            # A transaction was cut short (Ctrl-C while the SDK waited for a reply): one bus is
+            # one thread, so nothing else uses the port. Without this every later packet,
+            # the shutdown writes included, is refused with COMM_PORT_BUSY.
+            port.is_using = False
+            self._call(port.clearPort)  # the interrupted reply's bytes are not this one's
+            self.stats.interrupted += 1
         self._sdk.port_handler.LATENCY_TIMER = self.latency_timer_ms
         self.stats.transactions += 1
-        return self._port, self._ph
+        return port, self._ph
 
     def _port_lost(self, exc: BaseException) -> BackendError:
         self.lost = (f"lost serial port {self.port_name} ({exc}): the adapter was unplugged or the port closed; "
@@ -317,8 +357,10 @@ class Bus:
         ``params`` is the number of parameter bytes the status must carry."""
         sdk = self._sdk
         failure = "timeout"
-        for _ in self._attempts():
+        health = self.health.setdefault(servo_id, ServoHealth())
+        for attempt in self._attempts():
             port, ph = self._begin()
+            sent = time.perf_counter()
             result = self._call(ph.txPacket, port, list(txpacket))
             if result != sdk.COMM_SUCCESS:
                 port.is_using = False
@@ -328,10 +370,13 @@ class Bus:
             packet, result = self._receive_one(port, ph, servo_id, params)
             if result != sdk.COMM_SUCCESS:
                 failure = self._classify(result, packet)
+                health.note(attempt, failure, 0.0)
                 continue
             if self._check_error(servo_id, packet[_ERR], what):
                 failure = "instruction crc"
+                health.note(attempt, failure, 0.0)
                 continue
+            health.note(attempt, "ok", time.perf_counter() - sent)
             return packet
         if failure == "timeout":
             raise self._no_answer([servo_id])
@@ -456,7 +501,12 @@ class Bus:
         for attempt in self._attempts():
             last_retry = attempt > 0 and attempt == self.retries
             read = self._fast_read_once if fast and not last_retry else self._sync_read_once
+            sent = time.perf_counter()
             got, failures = read(pending, address, size)
+            latency = time.perf_counter() - sent
+            for servo_id in pending:
+                outcome = "ok" if servo_id in got else failures.get(servo_id, "timeout")
+                self.health.setdefault(servo_id, ServoHealth()).note(attempt, outcome, latency)
             replies.update(got)
             pending = [i for i in pending if i not in replies]
             if not pending:
