@@ -270,3 +270,17 @@ def test_check_without_the_simulator_model_says_which_key(tmp_path, capsys):
     line = one_error_line(capsys)
     assert "backend.twin_model: missing; check compares the gimbal with the simulator" in line
 
+
+
+def test_calibrate_never_writes_into_the_installed_package():
+    from quatgimbal import shipped
+    from quatgimbal.cli.calibrate import calibration_out
+    from quatgimbal.errors import ConfigError
+
+    packaged = Path(shipped.__file__).resolve().parent / "_data" / "configs" / "dxl-3axis-xm430.toml"
+    assert shipped.inside_installed_package(packaged)
+    with pytest.raises(ConfigError, match="configs copy dxl-3axis-xm430"):
+        calibration_out(packaged)
+    checkout = ROOT / "configs" / "dxl-3axis-xm430.toml"
+    assert not shipped.inside_installed_package(checkout)
+    assert calibration_out(checkout) == checkout.with_name("dxl-3axis-xm430.calibration.toml")

@@ -34,6 +34,16 @@ def root() -> Path:
     return _PACKAGE.parents[1]
 
 
+def inside_installed_package(path) -> bool:
+    """True when ``path`` lies inside the installed package's shipped data (a wheel install's
+    ``site-packages/quatgimbal/_data``): a place for reading, never for writing user files."""
+    try:
+        Path(path).resolve().relative_to((_PACKAGE / "_data").resolve())
+    except ValueError:
+        return False
+    return True
+
+
 def configs() -> dict[str, Path]:
     """{name: path} of the shipped gimbal configs, sorted by name."""
     return _listing(root() / CONFIGS, "*.toml")

@@ -33,11 +33,25 @@ def _positive_words(joint) -> str:
     return f"{joint.name} (positive = counter-clockwise about its axis {list(axis)}, right-hand rule{hint})"
 
 
+def calibration_out(config_path: Path) -> Path:
+    """Where ``calibrate`` writes by default: next to the config. A config shipped inside the
+    installed package is refused (its folder is the package's, and a reinstall would lose the
+    file): the message says how to copy it out first."""
+    from ..errors import ConfigError
+    from ..shipped import inside_installed_package
+
+    if inside_installed_package(config_path):
+        raise ConfigError(f"calibrate: {config_path} is a config shipped inside the installed package; copy it "
+                          f"out first (`quatgimbal configs copy {config_path.stem} my-gimbal.toml`) and calibrate "
+                          f"that one, or give --out FILE")
+    return config_module.calibration_path(config_path)
+
+
 def calibrate(args) -> int:
     from ..dynamixel.calibration import CalibrationBus, directions_from_turn, make_calibration, write_calibration
 
     cfg, port = _load_dynamixel(args, "calibrate")
-    out = Path(args.out) if args.out else config_module.calibration_path(cfg.path)
+    out = Path(args.out) if args.out else calibration_out(cfg.path)
     with CalibrationBus(cfg, port) as bus:
         print("the torque is off on every servo: hold the gimbal, it can move freely", flush=True)
         for line in bus.changes:
