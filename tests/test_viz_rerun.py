@@ -89,6 +89,9 @@ def test_the_recorded_frames_and_series_are_the_records(tmp_path):
     np.testing.assert_allclose(yaw, np.degrees(cols["meas_yaw_rad"]), atol=1e-9)
     _, error = column(chunks, RL.ORIENTATION_ERROR, "Scalars:scalars")
     np.testing.assert_allclose(error, cols["error_deg"], atol=1e-9)
+    # live, the mode is the controller's, tick by tick
+    _, modes = column_text(chunks, RL.MODE)
+    assert list(modes) == list(cols["mode"])
 
 
 def test_plot_rerun_writes_a_recording_of_an_existing_record(tmp_path, capsys):
@@ -101,7 +104,7 @@ def test_plot_rerun_writes_a_recording_of_an_existing_record(tmp_path, capsys):
     assert set(rows) == expected_entities(live=False)  # a record has no effort, temperature, status
     assert set(rows.values()) == {ticks}
     _, modes = column_text(chunks, RL.MODE)
-    assert set(modes) <= {"approach", "track"} and modes[-1] == "track"
+    assert list(modes) == list(read_run(out)["mode"]) and modes[-1] == "trajectory"
 
 
 def column_text(chunks, entity: str):

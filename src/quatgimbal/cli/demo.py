@@ -45,7 +45,7 @@ def run_demo(config_path: Path, out: Path, rate_hz: float = 200.0, video: bool =
         completed = False
         try:
             result = run(trajectory, gimbal, chain, rate_hz, out=out, config=cfg,
-                         observers=observers, progress=bar,
+                         observers=observers, tick_observers=views.tick_observers(), progress=bar,
                          extra_summary={"trajectory": str(DEMO_TRAJECTORY)})
             completed = True
         finally:

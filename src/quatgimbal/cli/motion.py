@@ -53,7 +53,8 @@ def play(trajectory, args, command: str, observers=(), extra_summary=None, out=N
         completed = False
         try:
             result = run(trajectory, gimbal, chain, args.rate, out=out, config=cfg,
-                         observers=[o(gimbal) for o in observers] + views.observers(gimbal), progress=bar,
+                         observers=[o(gimbal) for o in observers] + views.observers(gimbal),
+                         tick_observers=views.tick_observers(), progress=bar,
                          extra_summary=extra_summary, source_times=source_times)
             completed = True
         finally:

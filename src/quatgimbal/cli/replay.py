@@ -144,10 +144,10 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
         bar = ProgressBar(f"replay (base, {name})")
         options = {"realtime": bool(getattr(args, "realtime", False)), **({} if hold else view_options)}
         with open_gimbal(cfg, **options) as gimbal:
-            observers = []
+            observers, tick_observers = [], []
             if not hold:
                 views = RunViews(args, cfg, chain, name=f"replay base {out.name}")
-                observers = views.observers(gimbal)
+                observers, tick_observers = views.observers(gimbal), views.tick_observers()
             if args.video and not hold:
                 from ..sim.render import VideoRecorder
 
@@ -157,7 +157,7 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
             try:
                 runs[name] = run_base(gimbal, cfg, path, args.rate, stabilize=args.stabilize, hold=hold,
                                       policy=policy, out=out / "unstabilized" if hold else out,
-                                      progress=bar, observers=observers,
+                                      progress=bar, observers=observers, tick_observers=tick_observers,
                                       extra_summary=extra_summary if hold else with_comparison)
                 completed = True
             finally:

@@ -86,11 +86,13 @@ class RunViews:
         if uri is not None:
             print(f"rerun: serving the run at {uri}; watch it with `rerun --connect {uri}`")
 
+    def tick_observers(self) -> list:
+        """The controller's observers ``f(TickData)``: the Rerun log, live in every column."""
+        return [self.log.tick_observer()] if self.log is not None else []
+
     def observers(self, gimbal) -> list:
-        """The loop observers ``f(t, state, cmd)`` for ``gimbal``."""
+        """The loop observers ``f(t, state, cmd)`` for ``gimbal`` (the viewer's target frame)."""
         observers = []
-        if self.log is not None:
-            observers.append(self.log.observer_for(gimbal))
         if self.viewer:
             from ..viz.viewer import TargetFrameDrawer
 

@@ -139,6 +139,22 @@ class RerunLog:
 
         return observe
 
+    def tick_observer(self):
+        """The controller's per-tick observer ``f(TickData)``: everything live, the target
+        (turned from the world into the base frame), the orientation error and the mode's
+        name included, so nothing is added from the record afterwards."""
+        from ..control.summary import TrackingError
+
+        error_of = TrackingError(self.chain)
+
+        def observe(d) -> None:
+            base_inv = quat.conjugate(d.base_q)
+            target = quat.multiply(base_inv, d.target_q)
+            error = error_of(target, quat.multiply(base_inv, d.meas_q))
+            self.tick(d.t, d.state, d.command, target_q=target, error_deg=error, mode=d.mode, base_q=d.base_q)
+
+        return observe
+
     def tick(self, t: float, state, cmd, target_q=None, error_deg: float | None = None,
              mode: str | None = None, base_q=None) -> None:
         """Buffer one tick: ``state`` a JointState, ``cmd`` the commanded angles (rad);
@@ -205,7 +221,8 @@ class RerunLog:
         times = self._times(t)
         self._send_joints(times, cmd, meas)
         self._send_pose(times, meas)
-        self._send_text(times, MODE, [_phase(x) for x in t])
+        modes = columns.get("mode")
+        self._send_text(times, MODE, [str(m) for m in modes] if modes is not None else [_phase(x) for x in t])
         self.rec.send_columns(ROOT, times, self.rr.Transform3D.columns(quaternion=self._record_base(columns)))
         self.log_record_targets(columns)
         self.ticks = len(t)
