@@ -70,12 +70,13 @@ def serving(gimbal, cfg, out=None, **options):
 
 def discover(mgr):
     """Discovery as the tester does it: heartbeat, then the information request, acked."""
-    hb = mgr.wait_for("HEARTBEAT", predicate=lambda msg: msg.type == 26)
+    hb = mgr.wait_for("HEARTBEAT", timeout=30.0, predicate=lambda msg: msg.type == 26)
     assert hb is not None, "no gimbal heartbeat"
     assert (hb.get_srcComponent(), hb.autopilot) == (154, 8)
-    mgr.pump(0.5)
-    sysid = mgr.last("HEARTBEAT").get_srcSystem()
-    assert sysid == MANAGER_SYSID, "the device adopts the autopilot's system id"
+    # until it hears the autopilot's heartbeat the device is system 1; then it adopts ours
+    adopted = mgr.wait_for("HEARTBEAT", timeout=5.0, predicate=lambda msg: msg.get_srcSystem() == MANAGER_SYSID)
+    assert adopted is not None, "the device adopts the autopilot's system id"
+    sysid = MANAGER_SYSID
     mgr.request(sysid, 154, 283)
     ack = mgr.wait_for("COMMAND_ACK", predicate=lambda msg: msg.command == 512)
     info = mgr.wait_for("GIMBAL_DEVICE_INFORMATION")
@@ -256,3 +257,54 @@ def test_servo_faults_reach_the_failure_flags(tmp_path, fault):
             assert device.state == "faulted"
     summary = (tmp_path / "run" / "summary.json").read_text()
     assert "error:" in summary
+
+
+# ---------------------------------------------------------------- the command
+def test_quatgimbal_mavlink_command_serves_until_sigterm(tmp_path):
+    import csv
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    cfg = sim_config(tmp_path)
+    port = free_udp_port()
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "quatgimbal", "mavlink", "--config", str(cfg.path), "--url",
+                             f"udpin:127.0.0.1:{port}", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        with manager_on(port) as mgr:
+            discover(mgr)
+            mgr.angle(LOCKS, pitch=-45)
+            mgr.pump(SETTLE)
+            assert_attitude(mgr.status_euler(), (0, -45, 0), 2.0, "status")
+            mgr.pump(0.5)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, stderr
+    assert "mavlink: manager found: system 33 component 1" in stdout
+    assert "mavlink: mode: follow" in stdout
+    summary = (out / "summary.json").read_text()
+    assert '"stopped_by": "terminated"' in summary
+    with open(out / "run.csv") as f:
+        last = list(csv.DictReader(f))[-1]
+    truth = [float(last[f"truth_q{c}"]) for c in "xyzw"]
+    assert_attitude(xyzw_euler(truth), (0, -45, 0), 2.0, "the simulator's truth at the end")
+    assert '"stopped_by": "terminated"' in (out / "mavlink.json").read_text()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--component-id", "99"], "--component-id 99: a gimbal device uses 154"),
+    (["--system-id", "300"], "--system-id 300: expected 1..255"),
+])
+def test_quatgimbal_mavlink_rejects_bad_ids(args, message, capsys):
+    from quatgimbal.cli import main
+
+    assert main(["mavlink", "--url", "udpin:127.0.0.1:0", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("quatgimbal: error: ") and message in err
