@@ -8,6 +8,7 @@ import math
 import os
 import socket
 import time
+import warnings
 from contextlib import contextmanager
 
 import numpy as np
@@ -37,7 +38,9 @@ def euler_q(roll_deg=0.0, pitch_deg=0.0, yaw_deg=0.0):
 def q_euler(q_wxyz):
     """(roll, pitch, yaw) in degrees of a MAVLink (w, x, y, z), MAVLink signs."""
     w, x, y, z = q_wxyz
-    yaw, pitch, roll = Rotation.from_quat([x, y, z, w]).as_euler("ZYX", degrees=True)
+    with warnings.catch_warnings():  # at ±90° pitch (the tester skips yaw there too)
+        warnings.simplefilter("ignore", UserWarning)
+        yaw, pitch, roll = Rotation.from_quat([x, y, z, w]).as_euler("ZYX", degrees=True)
     return roll, pitch, yaw
 
 

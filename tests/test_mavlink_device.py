@@ -32,9 +32,12 @@ LOCKS = ROLL_LOCK | PITCH_LOCK
 SETTLE = 2.0  # s the tester gives each target
 
 
-def sim_config(tmp_path, name="sim-3axis.toml", safety_extra=""):
-    """A shipped sim config with extra [safety] keys (e.g. a stowed pose)."""
+def sim_config(tmp_path, name="sim-3axis.toml", safety_extra="", replace=()):
+    """A shipped sim config with extra [safety] keys (e.g. a stowed pose) and text replaced."""
     text = (ROOT / "configs" / name).read_text()
+    for old, new in replace:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
     text = text.replace('model = "../sim/', f'model = "{ROOT}/sim/')
     text = text.replace("[safety]\n", "[safety]\n" + safety_extra, 1)
     path = tmp_path / name
@@ -198,6 +201,21 @@ def test_retract_neutral_and_other_components(tmp_path):
         mgr.pump(1.0)
         check(mgr, device, ((0, -20, 0), (0, -20, 0)), "resumed")
     assert (tmp_path / "run" / "after-retract-1" / "run.csv").exists()
+
+
+def test_a_target_beyond_a_limit_is_limited_and_reported(tmp_path):
+    """Pitch +20° (up) on a gimbal that looks at most 10° up: held at the limit, AT_PITCH_LIMIT."""
+    cfg = sim_config(tmp_path, replace=[("limits_deg = [-120, 120]", "limits_deg = [-10, 120]")])
+    with open_gimbal(cfg, realtime=True) as gimbal, serving(gimbal, cfg) as (device, port), manager_on(port) as mgr:
+        info = discover(mgr)
+        assert math.degrees(info.pitch_max) == pytest.approx(10.0, abs=1e-4)
+        mgr.angle(LOCKS, pitch=20)
+        check(mgr, device, ((0, 10, 0), (0, 10, 0)), "pitch +20 limited to +10")
+        flags = ErrorFlags(mgr.last("GIMBAL_DEVICE_ATTITUDE_STATUS").failure_flags)
+        assert flags == ErrorFlags.AT_PITCH_LIMIT
+        mgr.angle(LOCKS, pitch=-30)
+        check(mgr, device, ((0, -30, 0), (0, -30, 0)), "back inside")
+        assert mgr.last("GIMBAL_DEVICE_ATTITUDE_STATUS").failure_flags == 0
 
 
 def test_the_device_uses_the_autopilot_attitude(tmp_path):

@@ -30,6 +30,8 @@ def register(sub) -> None:
     p.add_argument("--out", help="record folder (default: runs/mavlink-<timestamp>)")
     p.add_argument("--rate", type=float, default=100.0, help="control rate in Hz (default 100)")
     p.add_argument("--port", help="serial port of the servos, overriding the config's (Dynamixel configs)")
+    p.add_argument("--base-script", help="simulator only: move the simulated base by this script's [[base]] "
+                                          "motions instead of with the autopilot's attitude (they should agree)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run "
                                                                   "until stopped)")
     p.set_defaults(func=cmd_mavlink)
@@ -67,12 +69,20 @@ def cmd_mavlink(args) -> int:
         options["port"] = args.port
     if cfg.backend.kind == "sim":
         options["realtime"] = True  # the manager lives in wall time
+    base_motion = None
+    if args.base_script:
+        if cfg.backend.kind != "sim":
+            raise ConfigError(f"--base-script moves the simulator's base; {cfg.path} has backend.kind = "
+                              f"{cfg.backend.kind!r}")
+        from ..control.script import load_base_script
+
+        base_motion = load_base_script(project_path(args.base_script))
     out = Path(args.out or default_out("mavlink"))
     link = Link(args.url, args.system_id or 1, args.component_id)
     try:
         with open_gimbal(cfg, **options) as gimbal:
             device = GimbalDevice(gimbal, cfg, link, system_id=args.system_id, rate_hz=args.rate, out=out,
-                                  on_event=lambda line: print(f"mavlink: {line}", flush=True))
+                                  base_motion=base_motion, on_event=lambda line: print(f"mavlink: {line}", flush=True))
             rates = ", ".join(f"{k} {v * 57.29577951308232:.0f}°/s" for k, v in max_rates(cfg).items())
             print(f"mavlink: gimbal device {cfg.name} ({cfg.backend.kind}) as component {args.component_id} on "
                   f"{args.url}; max rates {rates}; record {out}", flush=True)

@@ -148,6 +148,9 @@ class GimbalDevice:
         controller = Controller(self.gimbal, self.config, self.rate_hz, out=out, attitude=self.vehicle,
                                 base_motion=self.base_motion, observers=[self._observe],
                                 extra_summary={"mavlink": self._static_info()}, mode=initial)
+        # An autopilot cannot be answered "error": targets beyond the joint limits are clamped
+        # there (a chosen policy, reported as AT_*_LIMIT and in summary.json's clamped_ticks).
+        controller.limit_policy = "clamp"
         self._controller = controller
         timeout = None if deadline is None else max(deadline - self.clock(), 0.0)
         try:
