@@ -307,3 +307,22 @@ def test_status_frames_and_flags():
     assert F.YAW_IN_EARTH_FRAME in F(st_e.flags) and F.YAW_LOCK in F(st_e.flags)
     bare = attitude_status(camera, Q.identity(), lock, False, 512)
     assert F(bare.flags) & F.YAW_IN_VEHICLE_FRAME and math.isnan(bare.delta_yaw) and bare.failure_flags == 512
+
+
+@settings(max_examples=150, deadline=None)
+@given(angles, st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), angles, st.floats(-1.3, 1.3), st.booleans())
+def test_a_reached_target_is_what_the_status_reports(base_yaw, base_pitch, base_roll, yaw, pitch, earth):
+    """Camera at desired_in_world(target) → the status quaternion is the target's (same frame)."""
+    base = Q.from_euler("ZYX", [base_yaw, base_pitch, base_roll])
+    q_mav = mav_euler_q(0.0, math.degrees(pitch), math.degrees(yaw))
+    flags = 4 | 8 | (16 if earth else 0)
+    target = parse_set_attitude(flags, q_mav, [NAN] * 3)
+    camera = desired_in_world(target, base)
+    status = attitude_status(camera, base, target, True, 0)
+    assert Q.angle_between(frames.from_mavlink_q(status.q_wxyz), frames.from_mavlink_q(q_mav)) < 1e-9
+    F = enums.DeviceFlags
+    assert (F.YAW_IN_EARTH_FRAME in F(status.flags)) == earth
+    # and the earth-frame view of a vehicle-frame status: q_earth = q_delta_yaw ⊗ q_vehicle
+    if not earth:
+        delta = frames.heading_rotation(-status.delta_yaw)
+        assert Q.angle_between(Q.multiply(delta, frames.from_mavlink_q(status.q_wxyz)), camera) < 1e-9
