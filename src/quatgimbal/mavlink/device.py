@@ -27,12 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import quaternion as Q
+from ..kinematics import Chain
 from ..errors import BackendError, ConfigError, QuatgimbalError, ServoFault, ServoTimeout
 from . import health
 from .enums import CapFlags, ErrorFlags
 from .info import axis_roles, device_information
 from .modes import AttitudeMode, StreamedRateMode
-from .session import Session, attitude_status
+from .session import MANAGER_TIMEOUT_S, Session, attitude_status
 from .vehicle import VehicleAttitudeSource
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -78,6 +79,7 @@ class GimbalDevice:
         if getattr(config.safety, "stowed", None) is None:
             self.info = _without_retract(self.info)
         self.roles = axis_roles(config)
+        self.chain = Chain.from_config(config)
         self.limits = [j.limits for j in config.joints]
         imu = gimbal.base_imu if _has_base_imu(gimbal) else None
         self.vehicle = VehicleAttitudeSource(backend_imu=imu, clock=clock)
@@ -212,11 +214,8 @@ class GimbalDevice:
             self.snapshot.truth_q = state.truth_q
 
     def gimbal_camera(self, positions):
-        from ..kinematics import Chain
-
-        if not hasattr(self, "_chain"):
-            self._chain = Chain.from_config(self.config)
-        return self._chain.forward(np.asarray(positions, float))
+        """The camera orientation in the base frame at joint ``positions`` (rad)."""
+        return self.chain.forward(np.asarray(positions, float))
 
     # ------------------------------------------------------------------ every tick
     def _observe(self, data) -> None:
@@ -242,7 +241,7 @@ class GimbalDevice:
             self.link.system_id = link_sysid
         heard = self.session.manager_heard(now)
         if self._manager_was_heard and not heard:
-            self._event(f"manager lost: nothing heard for {3.0:g} s (NO_MANAGER)")
+            self._event(f"manager lost: nothing heard for {MANAGER_TIMEOUT_S:g} s (NO_MANAGER)")
         self._manager_was_heard = heard
         for line in self.session.events:
             self._event(line)
