@@ -32,6 +32,7 @@ from ..errors import BackendError, ConfigError, QuatgimbalError, ServoFault, Ser
 from . import health
 from .enums import CapFlags, ErrorFlags
 from .info import axis_roles, device_information
+from .link import LinkError
 from .modes import AttitudeMode, StreamedRateMode
 from .session import MANAGER_TIMEOUT_S, Session, attitude_status
 from .vehicle import VehicleAttitudeSource
@@ -157,6 +158,8 @@ class GimbalDevice:
         timeout = None if deadline is None else max(deadline - self.clock(), 0.0)
         try:
             result = controller.run_until(lambda c: self._stop.is_set(), timeout=timeout)
+        except LinkError:
+            raise  # the link is gone: nothing to report to, the device ends (the fault policy was applied)
         except (ServoFault, ServoTimeout, BackendError) as exc:
             self._faulted(exc)
             return

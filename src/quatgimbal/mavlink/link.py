@@ -16,6 +16,10 @@ from .enums import MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE, MAV_TYPE_GIMBAL
 INSTALL_HINT = "pip install 'quatgimbal[mavlink]'"
 
 
+class LinkError(BackendError):
+    """The MAVLink connection failed (the port vanished, the socket broke)."""
+
+
 def load_mavutil():
     """Import ``pymavlink.mavutil`` for MAVLink 2, or raise ``MissingDependency``."""
     os.environ["MAVLINK20"] = "1"
@@ -67,7 +71,10 @@ class Link:
         """Every message waiting now (at most ``limit``), without blocking; bad packets skipped."""
         out = []
         for _ in range(limit):
-            msg = self._conn.recv_match(blocking=False)
+            try:
+                msg = self._conn.recv_match(blocking=False)
+            except Exception as exc:  # pyserial and sockets raise their own kinds
+                raise LinkError(f"MAVLink link {self.url!r} failed: {type(exc).__name__}: {exc}") from exc
             if msg is None:
                 break
             if msg.get_type() == "BAD_DATA":
@@ -89,7 +96,7 @@ class Link:
         except OSError as exc:
             # udpin with no peer yet, or a peer that went away: the next packet finds it again
             if getattr(exc, "errno", None) not in (None, 111, 113, 101):
-                raise BackendError(f"MAVLink link {self.url!r}: {exc}") from exc
+                raise LinkError(f"MAVLink link {self.url!r} failed: {exc}") from exc
             return
         self.sent += 1
 
