@@ -92,9 +92,21 @@ def truth_euler(device):
     return xyzw_euler(device.latest().truth_q)
 
 
+def pump_sim(mgr, device, seconds: float, wall_timeout: float = 60.0, then_status: bool = True) -> None:
+    """Stream until the simulator's clock has advanced ``seconds`` (paced, it keeps up with
+    the wall clock on an idle machine; on a busy one the test waits for it, not for time)."""
+    start = device.latest().t
+    end = time.monotonic() + wall_timeout
+    while device.latest().t - start < seconds:
+        assert time.monotonic() < end, "the simulation stalled"
+        mgr.pump(0.02)
+    if then_status:
+        mgr.pump(0.15)  # the status of that moment arrives (10 Hz)
+
+
 def check(mgr, device, expected, what, tol=2.0):
     """After SETTLE s of streaming: the status and the simulator's truth at ``expected``."""
-    mgr.pump(SETTLE)
+    pump_sim(mgr, device, SETTLE)
     assert_attitude(mgr.status_euler(), expected[0], tol, f"{what} (status)")
     assert_attitude(truth_euler(device), expected[1], tol, f"{what} (truth)")
 
@@ -155,12 +167,12 @@ def test_rate_commands_move_and_stop_when_the_stream_stops(tmp_path):
     with open_gimbal(cfg, realtime=True) as gimbal, serving(gimbal, cfg) as (device, port), manager_on(port) as mgr:
         discover(mgr)
         mgr.angle(LOCKS)
-        mgr.pump(1.5)
+        pump_sim(mgr, device, 1.5)
         start = mgr.status_euler()[1]
         mgr.rates(pitch=-20.0)                 # pitch down 20°/s for 2 s, then rates 0 (MAVSDK's stop_rate)
-        mgr.pump(2.0)
+        pump_sim(mgr, device, 2.0, then_status=False)
         mgr.rates(roll=0.0, pitch=0.0, yaw=0.0)
-        mgr.pump(1.0)
+        pump_sim(mgr, device, 1.0)
         moved = mgr.status_euler()[1] - start
         assert moved == pytest.approx(-40.0, abs=2.0)
         assert truth_euler(device)[1] - start == pytest.approx(-40.0, abs=2.0)
@@ -168,11 +180,11 @@ def test_rate_commands_move_and_stop_when_the_stream_stops(tmp_path):
         # the stream stops: after the 1 s dead man and the deceleration the gimbal stands still
         start = mgr.status_euler()[1]
         mgr.rates(pitch=20.0)
-        mgr.pump(1.0)
+        pump_sim(mgr, device, 1.0, then_status=False)
         mgr.setpoint = None
-        mgr.pump(1.5)
+        pump_sim(mgr, device, 1.5)
         stopped = mgr.status_euler()[1]
-        mgr.pump(1.0)
+        pump_sim(mgr, device, 1.0)
         assert abs(mgr.status_euler()[1] - stopped) < 0.2
         assert stopped - start == pytest.approx(40.0, abs=3.0)   # 1 s streamed + 1 s dead man at 20°/s
 
@@ -190,8 +202,10 @@ def test_retract_neutral_and_other_components(tmp_path):
         check(mgr, device, ((0, 0, 0), (0, 0, 0)), "neutral")
         assert DeviceFlags.NEUTRAL in DeviceFlags(mgr.last("GIMBAL_DEVICE_ATTITUDE_STATUS").flags)
         mgr.setpoint = (DeviceFlags.RETRACT, [math.nan] * 4, (0.0, 0.0, 0.0), 0)   # as ArduPilot sends it
-        mgr.pump(3.0)
-        assert device.state == "retracted"
+        end = time.monotonic() + 30.0
+        while device.state != "retracted":            # the run ends at the stowed pose
+            assert time.monotonic() < end, "never retracted"
+            mgr.pump(0.05)
         assert device.latest().positions == pytest.approx([0, 0, math.pi / 2], abs=math.radians(1))
         t0 = time.monotonic()
         mgr.pump(1.0)
@@ -230,8 +244,10 @@ def test_the_device_uses_the_autopilot_attitude(tmp_path):
         check(mgr, device, ((0, 0, 0), (-10, 0, 0)), "level in the world on a base said to roll 10°")
         assert device.vehicle.source == "autopilot"
         mgr.send_vehicle = False                       # the autopilot falls silent: back to the simulator's IMU
-        mgr.pump(2.5)
+        mgr.pump(1.5)
+        pump_sim(mgr, device, 1.0)
         assert device.vehicle.source == "backend"
+        pump_sim(mgr, device, 1.5)
         assert_attitude(truth_euler(device), (0, 0, 0), 2.0, "level again")
 
 
