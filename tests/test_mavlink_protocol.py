@@ -326,3 +326,29 @@ def test_a_reached_target_is_what_the_status_reports(base_yaw, base_pitch, base_
     if not earth:
         delta = frames.heading_rotation(-status.delta_yaw)
         assert Q.angle_between(Q.multiply(delta, frames.from_mavlink_q(status.q_wxyz)), camera) < 1e-9
+
+
+def test_vehicle_attitude_source_rates_and_fallbacks():
+    from quatgimbal.gimbal import BaseImu
+    from quatgimbal.mavlink.vehicle import VehicleAttitudeSource
+
+    now = [0.0]
+    imu = BaseImu(t=0.0, q=Q.from_euler("ZYX", [0.1, 0, 0]), gyro=np.zeros(3), accel=np.array([0, 0, 9.8]))
+    source = VehicleAttitudeSource(backend_imu=lambda: imu, clock=lambda: now[0])
+    q, gyro = source()
+    assert source.source == "backend" and Q.angle_between(q, imu.q) < 1e-12
+    for k in range(6):                      # the vehicle yaws at 0.5 rad/s, 20 Hz messages
+        now[0] = 0.05 * k
+        source.update(Q.from_euler("ZYX", [0.5 * now[0], 0, 0]), now[0])
+    q, gyro = source()
+    assert source.source == "autopilot"
+    assert gyro == pytest.approx([0, 0, 0.5], abs=0.02)
+    now[0] += 0.1                           # between messages: carried on at the rate
+    q, _ = source()
+    assert Q.to_euler(q, "ZYX")[0] == pytest.approx(0.5 * now[0], abs=5e-3)  # the rate estimate is smoothed
+    now[0] += 2.0                           # the autopilot fell silent
+    source()
+    assert source.source == "backend"
+    bare = VehicleAttitudeSource(clock=lambda: now[0])
+    q, gyro = bare()
+    assert bare.source == "level" and np.allclose(q, [0, 0, 0, 1]) and not gyro.any()
