@@ -342,3 +342,25 @@ def test_quatgimbal_mavlink_rejects_bad_ids(args, message, capsys):
     assert main(["mavlink", "--url", "udpin:127.0.0.1:0", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("quatgimbal: error: ") and message in err
+
+
+def test_bare_servos_hold_the_horizon_with_the_autopilot_attitude(tmp_path):
+    """Dynamixel servos know only their joints: with the autopilot's attitude (vehicle
+    rolled 10° right, pitched 5° up) a level, North-locked camera needs the roll joint at
+    −10° and the pitch joint 5° down, and the status reports the camera level."""
+    from test_dxl_backend import emulated
+
+    from quatgimbal.dynamixel.backend import DynamixelGimbal
+
+    cfg = dxl_emulated(tmp_path)
+    with emulated(cfg) as emu:
+        gimbal = DynamixelGimbal(cfg, port=emu.port_path)
+        with gimbal, serving(gimbal, cfg) as (device, port), manager_on(port) as mgr:
+            discover(mgr)
+            mgr.vehicle = (10.0, 5.0, 0.0)
+            mgr.angle(LOCKS | YAW_LOCK)
+            mgr.pump(3.0)
+            yaw, roll, pitch = (math.degrees(a) for a in device.latest().positions)
+            assert (yaw, roll, pitch) == pytest.approx((0.0, -10.0, 5.0), abs=1.0)
+            assert_attitude(mgr.status_euler(), (0, 0, 0), 1.0, "status, earth frame")
+            assert device.vehicle.source == "autopilot"
