@@ -39,6 +39,9 @@ def sim_config(tmp_path, name="sim-3axis.toml", safety_extra="", replace=()):
         assert text.count(old) == 1, old
         text = text.replace(old, new)
     text = text.replace('model = "../sim/', f'model = "{ROOT}/sim/')
+    for line in safety_extra.splitlines():   # replaces a key the shipped config may have
+        key = line.split("=")[0].strip()
+        text = "\n".join(x for x in text.splitlines() if x.split("=")[0].strip() != key) + "\n"
     text = text.replace("[safety]\n", "[safety]\n" + safety_extra, 1)
     path = tmp_path / name
     path.write_text(text)
