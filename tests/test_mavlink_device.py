@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("pymavlink")
-pytest.importorskip("quatgimbal.control.controller", reason="the live controller (issue 11) is not merged yet")
 
 from mavlink_manager import (MANAGER_SYSID, PITCH_LOCK, ROLL_LOCK, YAW_LOCK, assert_attitude,  # noqa: E402
                              free_udp_port, manager_on, xyzw_euler)

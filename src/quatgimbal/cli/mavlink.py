@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..errors import BackendError, ConfigError
+from ..errors import ConfigError
 from .options import add_config
 
 DEFAULT_COMPONENT_ID = 154
@@ -54,19 +54,12 @@ def check_ids(args) -> None:
 def cmd_mavlink(args) -> int:
     from .. import config as config_module
     from ..backends import open_gimbal
-
-    check_ids(args)
-    try:
-        from ..mavlink.device import GimbalDevice
-    except ModuleNotFoundError as exc:
-        if "quatgimbal.control" not in str(exc):
-            raise
-        raise BackendError(f"quatgimbal mavlink drives the gimbal through the live controller "
-                           f"(quatgimbal.control.controller), which this installation lacks ({exc})") from exc
+    from ..mavlink.device import GimbalDevice
     from ..mavlink.info import max_rates
     from ..mavlink.link import Link
     from .paths import default_out, project_path
 
+    check_ids(args)
     cfg = config_module.load(project_path(args.config))
     options = {}
     if args.port:
