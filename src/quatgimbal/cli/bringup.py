@@ -90,11 +90,11 @@ def _confirm(question: str) -> None:
 
 def setup(args) -> int:
     from ..dynamixel.setup import bring_up
-    from .paths import project_path
+    from .paths import config_path
 
     if args.config is None:
         raise ConfigError("setup: --config is required (it names each joint's servo model, ID and the baud)")
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "dynamixel":
         raise ConfigError(f"{cfg.path}: setup needs a Dynamixel config (backend.kind = 'dynamixel')")
     port = args.port or cfg.backend.port

@@ -16,11 +16,11 @@ _AXIS_WORDS = {(0.0, 0.0, 1.0): "to the left seen from above", (1.0, 0.0, 0.0): 
 
 
 def _load_dynamixel(args, command: str):
-    from .paths import project_path
+    from .paths import config_path
 
     if args.config is None:
         raise ConfigError(f"{command}: --config is required (it names the servos, their IDs and the baud)")
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "dynamixel":
         raise ConfigError(f"{cfg.path}: {command} needs a Dynamixel config (backend.kind = 'dynamixel')")
     return cfg, args.port or cfg.backend.port
@@ -83,7 +83,7 @@ def check(args) -> int:
     cfg, port = _load_dynamixel(args, "check")
     if cfg.backend.twin_model is None:
         raise ConfigError(f"{cfg.path}: backend.twin_model: missing; check compares the gimbal with the simulator "
-                          f"and needs this gimbal's MuJoCo scene (e.g. twin_model = \"../sim/gimbal3_xm430/scene.xml\")")
+                          f"and needs this gimbal's MuJoCo scene (e.g. twin_model = \"gimbal3_xm430\")")
     sim_cfg = twin_sim_config(cfg)  # the prediction needs the gimbal's MuJoCo model: fail before moving
     for index, joint in enumerate(cfg.joints):
         if not joint.limits[0] <= -math.radians(10.0) < math.radians(10.0) <= joint.limits[1]:

@@ -57,10 +57,10 @@ def cmd_mavlink(args) -> int:
     from ..mavlink.device import GimbalDevice
     from ..mavlink.info import max_rates
     from ..mavlink.link import Link
-    from .paths import default_out, project_path
+    from .paths import config_path, default_out, project_path
 
     check_ids(args)
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     options = {}
     if args.port:
         if cfg.backend.kind != "dynamixel":

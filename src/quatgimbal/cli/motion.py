@@ -9,19 +9,19 @@ from pathlib import Path
 import numpy as np
 
 from .. import config as config_module
-from ..errors import BackendError, ConfigError
+from ..errors import BackendError, ConfigError, ReachabilityError
 from .options import add_config, add_run_options
 from .output import print_summary
 
 
 def open_for_run(args):
     """Load ``args.config`` and open its gimbal, applying --port / --realtime / --viewer."""
-    from .paths import project_path
+    from .paths import config_path
     from .views import gimbal_options
     from ..backends import open_gimbal
     from ..kinematics import Chain
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     options = {}
     if getattr(args, "port", None):
         if cfg.backend.kind != "dynamixel":
@@ -38,13 +38,13 @@ def play(trajectory, args, command: str, observers=(), extra_summary=None, out=N
     """Open the gimbal, run ``trajectory`` with a progress bar (and the views the flags ask
     for, see :mod:`quatgimbal.cli.views`), print the summary (``source_times``: the log time
     of each sample, recorded as ``source_t``)."""
-    from .paths import default_out
+    from .paths import record_folder
     from ..control.loop import run
     from .progress import ProgressBar
     from .views import RunViews
 
     cfg, chain, gimbal = open_for_run(args)
-    out = Path(out or args.out or default_out(command))
+    out = Path(out) if out else record_folder(args, command)
     with gimbal:
         if callable(trajectory):
             trajectory = trajectory(chain)
@@ -113,18 +113,33 @@ def _timing(args, q0, q1):
 
 
 def run_file(args):
-    from .paths import project_path
     from ..config import load_trajectory
+    from ..trajectory.files import pose_near
+    from .paths import trajectory_path
 
-    path = project_path(args.trajectory)
-    play(lambda chain: load_trajectory(path, chain=chain), args, "run")
+    from .plot import plot_run
+
+    path = trajectory_path(args.trajectory)
+    loaded = []
+
+    def build(chain):
+        loaded.append(load_trajectory(path, chain=chain))
+        return loaded[-1]
+
+    try:
+        result = play(build, args, "run")
+    except ReachabilityError as exc:
+        if not loaded or getattr(exc, "t", None) is None:
+            raise
+        raise ReachabilityError(f"{path}: {pose_near(loaded[-1], exc.t)}: {exc}") from None
+    print(f"  plot: {plot_run(result.folder, title=f'quatgimbal run {path.name}')}")
     return 0
 
 
 def view(args):
-    from .paths import project_path
+    from .paths import config_path
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     if cfg.backend.kind != "sim":
         raise ConfigError(f"{cfg.path}: the viewer shows the MuJoCo model; use a sim config")
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -158,8 +173,9 @@ def register(sub) -> None:
     add_run_options(p, "move")
     p.set_defaults(func=move)
 
-    p = sub.add_parser("run", help="play a trajectory file (TOML, see configs/trajectories/)")
-    p.add_argument("trajectory", help="trajectory TOML file")
+    p = sub.add_parser("run", help="play a trajectory file (TOML) or a shipped trajectory by name")
+    p.add_argument("trajectory", help="a trajectory TOML file, or a shipped one's name (`quatgimbal configs` "
+                                      "lists them: demo, euler, ...)")
     add_run_options(p, "run")
     p.set_defaults(func=run_file)
 

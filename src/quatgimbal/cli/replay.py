@@ -5,6 +5,7 @@ and what the limits policy changed, renders the plot (and a video on ``--video``
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,10 @@ from .. import config as config_module
 from ..control.replay import fit_limits, knots, read, smooth_path
 from ..control.stabilize import BaseRun, comparison, run_base
 from ..errors import ConfigError, LogFormatError
+from ..logs.prepare import DEFAULT_MAX_GAP_S, GAP_POLICIES
 from .options import add_run_options
-from .output import print_rows
-from .paths import default_out, project_path
+from .output import cli_advice, print_rows
+from .paths import config_path, record_folder
 
 
 
@@ -36,25 +38,18 @@ def describe(log, prepared) -> str:
                                             (len(r["gaps"]), f"gaps > {r['gap_hold_s']:g} s held")) if n]
     if fixes:
         lines.append("  " + "; ".join(fixes))
+    done = {"hold": "held", "cut": "cut out"}.get(r["long_gap_policy"])
+    for gap in r["long_gaps"]:
+        lines.append(f"  gap at {gap['at']}: {gap['duration_s']:.6g} s after {gap['after_s']:.6g} s, {done} "
+                     f"(longer than --max-gap {r['max_gap_s']:g} s)")
     return "\n".join(lines)
-
-
-#: the readers' hints name Python options; at the command line they are flags
-_CLI_HINTS = (("on_bad='drop'", "--drop-bad"), ("pass topic=", "pass --topic"), ("pass format=", "pass --format"),
-              ("columns='", "--columns '"))
-
-
-def _cli_hints(message: str) -> str:
-    for python, flag in _CLI_HINTS:
-        message = message.replace(python, flag)
-    return message
 
 
 def replay_command(args) -> int:
     """``quatgimbal replay`` (see the module doc and :mod:`quatgimbal.stabilize`)."""
     from .plot import plot_run
 
-    cfg = config_module.load(project_path(args.config))
+    cfg = config_module.load(config_path(args.config))
     base_mode = args.mode == "base"
     policy = args.limits or ("clip" if base_mode else "slow")
     if args.video and cfg.backend.kind != "sim":
@@ -65,15 +60,17 @@ def replay_command(args) -> int:
                    columns=args.columns, euler_seq=args.euler_seq, angle_unit=args.angle_unit,
                    time_unit=args.time_unit)
         prepared = knots(log, args.rate, tare=args.tare, offset=args.offset, window=args.window, speed=args.speed,
-                         world=args.world, mount=args.mount)
+                         world=args.world, mount=args.mount, max_gap_s=args.max_gap, gaps=args.gaps)
     except (LogFormatError, ConfigError) as exc:
-        message = _cli_hints(str(exc))
+        message = cli_advice(str(exc), "replay")
         if str(args.log) not in message:
             message = f"{args.log}: {message}"
         raise type(exc)(message) from None
     path = smooth_path(prepared)
-    out = Path(args.out or default_out("replay"))
+    out = record_folder(args, "replay")
     print(describe(log, prepared))
+    for warning in log.meta.get("warnings", []) + prepared.report["warnings"]:
+        print(f"quatgimbal: warning: {cli_advice(warning, 'replay')}", file=sys.stderr)
     summary = {"replay": {"mode": args.mode, "log": {"source": log.source, "format": log.format,
                                                       "frame": log.frame, "samples": len(log),
                                                       "duration_s": log.duration, "dropped": log.dropped,
@@ -216,8 +213,9 @@ def register(sub) -> None:
     p.add_argument("--angle-unit", choices=("deg", "rad"), help="unit of angle columns (CSV/JSONL)")
     p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), help="unit of the time column (CSV/JSONL; default s)")
     p.add_argument("--topic", help="ULog / ROS topic, or DataFlash message (XKQ, NKQ1, ATT, ...), to read")
-    p.add_argument("--frame", help="the log's frame BODY->WORLD, overriding what the format says (e.g. FRD->NED, "
-                                   "FLU->ENU, gimbal-base); required for plain CSV/JSONL")
+    p.add_argument("--frame", help="the log's frame BODY:WORLD (or 'BODY->WORLD', quoted for the shell), overriding "
+                                   "what the format says (e.g. FRD:NED, FLU:ENU, gimbal-base); required for plain "
+                                   "CSV/JSONL")
     p.add_argument("--world", default="native",
                    help="target world: native (keep the log's first horizontal axis as x) or z-up letters "
                         "such as NWU (default: native)")
@@ -234,5 +232,11 @@ def register(sub) -> None:
     p.add_argument("--stabilize", choices=("level", "lock"), default="level",
                    help="base mode: keep level with yaw following, or lock all axes in the world")
     p.add_argument("--drop-bad", action="store_true", help="drop malformed samples (and report them)")
+    p.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, metavar="S",
+                   help=f"a gap between two log samples longer than this (s, default {DEFAULT_MAX_GAP_S:g}) is an "
+                        f"error, unless --gaps says otherwise")
+    p.add_argument("--gaps", choices=GAP_POLICIES, default="error",
+                   help="gaps longer than --max-gap: refuse (default), hold the sample before each across it, or "
+                        "cut them out of the timeline (later samples move earlier)")
     p.add_argument("--video", action="store_true", help="also render a video (simulator)")
     p.set_defaults(func=replay_command)
