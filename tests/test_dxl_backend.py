@@ -379,7 +379,7 @@ def test_register_helpers():
 
 
 def test_adapter_latency_timer_is_read_and_explained(tmp_path):
-    from quatgimbal.dynamixel.bus import adapter_latency_ms, latency_advice
+    from quatgimbal.dynamixel.adapter import adapter_latency_ms, latency_advice
 
     sysfs = tmp_path / "usb-serial"
     (sysfs / "ttyUSB3").mkdir(parents=True)

@@ -4,7 +4,6 @@ lines on stdin (see :mod:`quatgimbal.control.script` and the README, "Live contr
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from .. import config as config_module
 from ..errors import ConfigError

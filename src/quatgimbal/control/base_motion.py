@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from .. import quaternion as quat
 from .fastmath import qconj, qrot

@@ -42,7 +42,8 @@ import numpy as np
 from ..errors import BackendError, ReachabilityError, ServoFault, ServoTimeout
 from ..gimbal import Gimbal, JointState
 from ..servo import units
-from .bus import Bus, BusStats, hardware_error_names
+from .bus import Bus
+from .health import BusStats, hardware_error_names
 from .control_table import (BUS_WATCHDOG, DRIVE_MODE, FEEDFORWARD_GAINS, FIRMWARE_VERSION, GOAL_POSITION,
                             HARDWARE_ERROR_STATUS, HOMING_OFFSET, KNOWN_MODELS, MAX_POSITION_LIMIT, MIN_POSITION_LIMIT,
                             MODEL_NUMBERS, OPERATING_MODE, POSITION_GAINS, POSITION_MODE, PRESENT_CURRENT,

@@ -27,7 +27,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 from ..errors import BackendError, ConfigError, ServoTimeout
-from .bus import Bus, hardware_error_names
+from .bus import Bus
+from .health import hardware_error_names
 from .control_table import BAUD_RATE as BAUD_ADDRESS
 from .control_table import HARDWARE_ERROR_STATUS, OPERATING_MODE, PRESENT_INPUT_VOLTAGE, PRESENT_TEMPERATURE, \
     TORQUE_ENABLE, model_name, model_spec

@@ -30,121 +30,19 @@ import os
 import termios
 import time
 import warnings
-from dataclasses import asdict, dataclass
-from pathlib import Path
 
 from ..errors import BackendError, ServoTimeout
 from ..servo.units import from_le, le_bytes
-from .control_table import HARDWARE_ERROR_STATUS, KNOWN_MODELS, MODEL_NUMBERS, model_name  # noqa: F401 (re-exported)
+from .adapter import adapter_latency_ms, latency_advice
+from .health import ERROR_HINTS, ERROR_NAMES, BusStats, ServoHealth
 
 # Protocol 2.0 status-packet offsets (the SDK's) and ERR-byte meaning.
 _ID, _LEN_L, _LEN_H, _INST, _ERR = 4, 5, 6, 7, 8
 ALERT_BIT = 0x80
-ERROR_NAMES = {1: "Result Fail", 2: "Instruction error", 3: "CRC error", 4: "Data Range error",
-               5: "Data Length error", 6: "Data Limit error", 7: "Access error"}
-ERROR_HINTS = {1: "the servo could not process the instruction",
-               2: "the servo does not know this instruction (firmware too old?)",
-               4: "the value is outside the item's range",
-               5: "the data length does not match the item",
-               6: "the value is outside the configured limit",
-               7: "EEPROM items need torque off; read-only items cannot be written"}
 _ERR_CRC = 3
 #: Failure kinds of one attempt, as the messages name them.
 _FAILURE_TEXT = {"crc": "replies with a bad CRC", "length": "truncated replies (length errors)",
                  "instruction crc": "the servo received corrupted instructions (CRC error)"}
-
-#: Hardware Error Status (70) bits -> the short names used in messages and JointState.status.
-HARDWARE_ERRORS = ((0x01, "input voltage"), (0x04, "overheating"), (0x08, "motor encoder"),
-                   (0x10, "electrical shock"), (0x20, "overload"))
-
-
-
-def hardware_error_names(status: int) -> list[str]:
-    """Hardware Error Status (70) -> names of the set bits, e.g. ["overload"]."""
-    names = [name for bit, name in HARDWARE_ERRORS if status & bit]
-    unknown = status & ~sum(bit for bit, _ in HARDWARE_ERRORS) & 0xFF
-    if unknown:
-        names.append(f"hardware error 0x{unknown:02x}")
-    return names
-
-
-USB_SERIAL_SYSFS = Path("/sys/bus/usb-serial/devices")
-
-
-def adapter_latency_ms(port_name: str, sysfs_root: Path = USB_SERIAL_SYSFS) -> tuple[int, Path] | None:
-    """(latency timer in ms, its sysfs file) of a USB-serial (FTDI) port, or None.
-
-    The port may be a symlink (``/dev/serial/by-id/...``); both its own name and its
-    target's name are looked up under ``sysfs_root``.
-    """
-    for name in dict.fromkeys((Path(port_name).name, Path(os.path.realpath(port_name)).name)):
-        if not name.startswith("ttyUSB"):
-            continue
-        sysfs = Path(sysfs_root) / name / "latency_timer"
-        try:
-            return int(sysfs.read_text().strip()), sysfs
-        except (OSError, ValueError):
-            continue
-    return None
-
-
-def latency_advice(port_name: str, adapter_ms: int, configured_ms: int, sysfs: Path) -> str:
-    """What to tell the user when the adapter's latency timer is above the configured one."""
-    return (f"{port_name}: the USB adapter's latency timer is {adapter_ms} ms (configured latency_timer_ms = "
-            f"{configured_ms}): every reply can wait {adapter_ms} ms, which caps the loop rate. Set it to 1 ms "
-            f"now with\n"
-            f"    echo 1 | sudo tee {sysfs}\n"
-            f"and for good with a udev rule (/etc/udev/rules.d/99-dynamixel.rules):\n"
-            f'    ACTION=="add", SUBSYSTEM=="usb-serial", DRIVER=="ftdi_sio", ATTR{{latency_timer}}="1"\n'
-            f"Until then the bus waits {adapter_ms} ms for replies.")
-
-
-@dataclass
-class BusStats:
-    """Counters of one bus since it was opened (every retry counts its cause;
-    ``interrupted``: transactions cut short, e.g. by Ctrl-C, whose port state was reset)."""
-
-    transactions: int = 0
-    retries: int = 0
-    timeouts: int = 0
-    crc_errors: int = 0
-    length_errors: int = 0
-    instruction_crc_errors: int = 0
-    stale_replies: int = 0
-    fast_sync_reads: int = 0
-    sync_reads: int = 0
-    sync_writes: int = 0
-    interrupted: int = 0
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-
-@dataclass
-class ServoHealth:
-    """One servo's bus health since the bus opened: ``transactions`` it was asked in,
-    ``retries`` (attempts after a failed one), ``timeouts`` (no reply), ``crc_errors`` (its
-    reply, or the instruction it heard, corrupted or cut short), ``worst_latency_ms`` (the
-    longest time from sending an instruction to its reply, retries not included)."""
-
-    transactions: int = 0
-    retries: int = 0
-    timeouts: int = 0
-    crc_errors: int = 0
-    worst_latency_ms: float = 0.0
-
-    def note(self, attempt: int, outcome: str, latency_s: float) -> None:
-        """One attempt's ``outcome`` for this servo: "ok", "timeout" or a garbled kind."""
-        if attempt == 0:
-            self.transactions += 1
-        else:
-            self.retries += 1
-        if outcome == "ok":
-            self.worst_latency_ms = max(self.worst_latency_ms, latency_s * 1000.0)
-        elif outcome == "timeout":
-            self.timeouts += 1
-        else:
-            self.crc_errors += 1
 
 
 class Reply:

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from ..errors import BackendError, ServoTimeout
-from .bus import Bus, hardware_error_names
+from .bus import Bus
+from .health import hardware_error_names
 from .control_table import HARDWARE_ERROR_STATUS, PRESENT_POSITION, TORQUE_ENABLE, model_name
 
 if TYPE_CHECKING:
