@@ -146,3 +146,65 @@ def test_pan_tilt_forward_axis_along_the_tilt_axis(tmp_path):
     path = edited(tmp_path, "forward = [1, 0, 0]", "rotation_xyzw = [0.7071067811865476, 0, 0, 0.7071067811865476]\n"
                   "forward = [0, 1, 0]", source=ROOT / "configs/dxl-pan-tilt-xl430.toml")
     assert config.load(path).payload.forward == (0.0, 1.0, 0.0)
+
+
+# ----------------------------------------------------------------------------- servo plant keys
+
+
+def test_servo_plant_defaults_come_from_the_spec():
+    cfg = config.load(DXL3)
+    spec = config.SERVO_SPECS["XM430-W350"]
+    servo = cfg.joints[0].servo
+    assert (servo.supply_voltage, servo.armature_kgm2, servo.friction_coulomb_nm, servo.friction_viscous_nms,
+            servo.friction_stribeck_nm, servo.kp_divisor) == (spec.voltage, spec.armature, spec.frictionloss,
+                                                              spec.viscous_friction, 0.0, 128.0)
+    assert servo.params is None
+
+
+def test_servo_plant_keys_and_supply_voltage(tmp_path):
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nsupply_voltage = 6.0\n'
+                  'armature_kgm2 = 0.05\nfriction_coulomb_nm = 0.2\nkp_divisor = 256')
+    servo = config.load(path).joints[0].servo
+    assert (servo.armature_kgm2, servo.friction_coulomb_nm, servo.kp_divisor) == (0.05, 0.2, 256.0)
+    # no motor constants for the XM430: stall torque and no-load speed scale with V
+    assert servo.spec.stall_torque == pytest.approx(4.1 / 2)
+    assert servo.spec.back_emf_damping == pytest.approx(config.SERVO_SPECS["XM430-W350"].back_emf_damping)
+
+
+def test_xl330_defaults_are_the_published_fit():
+    spec = config.SERVO_SPECS["XL330-M288"]
+    at5 = spec.at_voltage(5.0)
+    assert at5.stall_torque == pytest.approx(0.3867 * 5.0 / 4.017)  # kt·V/R
+    assert at5.no_load_speed == pytest.approx(5.0 / 0.3867)  # V/kt
+    assert at5.back_emf_damping == pytest.approx(0.3867 ** 2 / 4.017)  # kt²/R
+    assert spec.default_kp_divisor == 256.0
+
+
+def test_servo_params_file_is_included_per_joint(tmp_path):
+    (tmp_path / "servo-params.toml").write_text(
+        '[roll]\narmature_kgm2 = 0.07\nfriction_viscous_nms = 0.02\n[roll.fit]\nrms_after_deg = 0.1\n')
+    path = edited(tmp_path, 'name = "roll"', 'name = "roll"')
+    path.write_text(path.read_text().replace('model = "XM430-W350"\nid = 2',
+                                             'model = "XM430-W350"\nid = 2\nparams = "servo-params.toml"'))
+    cfg = config.load(path)
+    roll = cfg.joints[1].servo
+    assert (roll.armature_kgm2, roll.friction_viscous_nms) == (0.07, 0.02)
+    assert roll.params == (tmp_path / "servo-params.toml").resolve()
+    assert cfg.joints[0].servo.armature_kgm2 == config.SERVO_SPECS["XM430-W350"].armature
+
+
+def test_servo_params_errors(tmp_path):
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "nope.toml"')
+    with pytest.raises(ConfigError, match="nope.toml: no such servo parameter file"):
+        config.load(path)
+    (tmp_path / "p.toml").write_text('[pitch]\narmature_kgm2 = 0.07\n')
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"')
+    with pytest.raises(ConfigError, match=r"p.toml: no table \[yaw\] for joint 'yaw'"):
+        config.load(path)
+    (tmp_path / "p.toml").write_text('[yaw]\narmature_kgm2 = 0.07\n')
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"\narmature_kgm2 = 0.1')
+    assert_config_error(path, "joints[0].servo.armature_kgm2", "also set in .*p.toml")
+    (tmp_path / "p.toml").write_text('[yaw]\nfriction_coulomb_nm = -1\n')
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"')
+    with pytest.raises(ConfigError, match=r"p.toml: yaw.friction_coulomb_nm: expected a number >= 0"):
+        config.load(path)

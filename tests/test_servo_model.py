@@ -1,5 +1,6 @@
 """The Dynamixel servo model: gain mapping, firmware profile, quantization, plant mode."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -202,17 +203,20 @@ def test_drive_target_folds_feedforward_into_the_set_point():
 # ----------------------------------------------------------------------------- plant mode
 
 
-def test_plant_settles_within_one_tick_of_the_goal():
+def test_plant_settles_within_the_friction_dead_band_of_the_goal():
     servo = ServoModel("XM430-W350", ServoSettings(p_gain=800, profile_velocity=100, profile_acceleration=50),
                        position_ticks=2048, load_inertia=0.002)
     servo.set_goal(2400, 0.0)
     servo.advance_to(1.5)
-    assert abs(servo.present_position() - 2400) <= 1
+    # P-only control stops where P·error no longer beats Coulomb friction: frictionloss / kp
+    dead_band = servo.spec.frictionloss / servo.gains.kp * TICKS_PER_RAD
+    assert dead_band > 1.0
+    assert abs(servo.present_position() - 2400) <= dead_band + 1
     assert abs(servo.present_velocity()) <= 1
 
 
 def test_p_only_lag_is_back_emf_over_kp_and_ff1_removes_it():
-    spec = SERVO_SPECS["XM430-W350"]
+    spec = dataclasses.replace(SERVO_SPECS["XM430-W350"], frictionloss=0.0, viscous_friction=0.0)
     speed_units = 50  # 1.2 rad/s
     lags = []
     for ff1 in (0.0, feedforward_1st_for_back_emf(spec)):
@@ -227,7 +231,7 @@ def test_p_only_lag_is_back_emf_over_kp_and_ff1_removes_it():
 
 
 def test_torque_off_releases_the_shaft():
-    spec = SERVO_SPECS["XL430-W250"]
+    spec = dataclasses.replace(SERVO_SPECS["XL430-W250"], frictionloss=0.0, viscous_friction=0.0)
     servo = ServoModel(spec, ServoSettings(), position_ticks=0, load_torque=0.05)
     servo.advance_to(0.2)
     assert abs(servo.present_position() - 0.05 / servo.gains.kp * TICKS_PER_RAD) <= 1  # held: error τ/kp

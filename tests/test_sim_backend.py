@@ -127,7 +127,8 @@ def test_latency_delays_the_move():
 
 
 def test_torque_off_lets_an_unbalanced_payload_sag():
-    cfg = _edited(THREE_AXIS, payload={"imbalance_mm": [20.0, 0.0, 0.0]})  # centre of mass 2 cm ahead
+    # centre of mass 4 cm ahead: 0.14 N·m of gravity beats the gearbox's 0.09 N·m Coulomb friction
+    cfg = _edited(THREE_AXIS, payload={"imbalance_mm": [40.0, 0.0, 0.0]})
     with SimGimbal(cfg) as g:
         g.wait_until(0.5)
         held = g.read().extra["true_positions"][2]

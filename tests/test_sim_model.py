@@ -92,8 +92,9 @@ def test_config_values_are_written_into_the_model(path):
         assert m.actuator_gainprm[j.actuator_id, 0] == gains.kp == -m.actuator_biasprm[j.actuator_id, 1]
         assert -m.actuator_biasprm[j.actuator_id, 2] == gains.kd
         assert tuple(m.actuator_forcerange[j.actuator_id]) == (-spec.stall_torque, spec.stall_torque)
-        assert m.dof_damping[j.dof_adr] == pytest.approx(spec.back_emf_damping)
-        assert m.dof_armature[j.dof_adr] == spec.armature
+        assert m.dof_damping[j.dof_adr] == pytest.approx(spec.back_emf_damping + spec.viscous_friction)
+        assert m.dof_armature[j.dof_adr] == spec.armature == jc.servo.armature_kgm2
+        assert m.dof_frictionloss[j.dof_adr] == spec.frictionloss == jc.servo.friction_coulomb_nm
     np.testing.assert_allclose(m.body_ipos[gm.payload_body], [0.003, -0.002, 0.005])
     assert m.body_mass[gm.payload_body] == 0.5
     assert m.opt.timestep == cfg.backend.timestep

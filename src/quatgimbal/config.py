@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import ConfigError
-from .tables import Table, in_range, one_of, positive, unit_vector  # noqa: F401 (re-exported)
+from .tables import Table, in_range, non_negative, one_of, positive, unit_vector  # noqa: F401 (re-exported)
 from .servo import SERVO_SPECS, TICKS_PER_TURN
 
 SERVO_MODELS = tuple(SERVO_SPECS)
@@ -41,7 +41,16 @@ class ServoConfig:
     at 0 rad; ``direction`` is +1 when a positive joint angle increases the tick count,
     -1 otherwise. Profile velocity is in 0.229 rev/min, profile acceleration in
     214.577 rev/min² (0 = no limit). Gains are the control table's raw values.
-    ``kp_divisor`` maps the P gain to torque as in servo-model.md (128 by the e-manual).
+    ``kp_divisor`` maps the P gain to torque as in servo-model.md (128 by the e-manual,
+    256 measured on the XL330: the model's default).
+
+    The plant of the servo, in SI units (defaults: the model's datasheet figures and
+    published fits, ``quatgimbal.servo.specs``): ``supply_voltage`` V (stall torque and
+    no-load speed scale with it), ``armature_kgm2`` (reflected rotor inertia),
+    ``friction_coulomb_nm``, ``friction_viscous_nms`` (on top of the back-EMF), and the
+    optional Stribeck term ``friction_stribeck_nm`` (0 = off), ``stribeck_velocity_rads``,
+    ``stribeck_alpha``. ``params`` is the file they were included from, if any
+    (``params = "servo-params.toml"``, e.g. written by ``quatgimbal identify``).
     """
 
     model: str
@@ -56,6 +65,19 @@ class ServoConfig:
     feedforward_1st_gain: int = 0
     feedforward_2nd_gain: int = 0
     kp_divisor: float = 128.0
+    supply_voltage: float = 12.0
+    armature_kgm2: float = 0.0
+    friction_coulomb_nm: float = 0.0
+    friction_viscous_nms: float = 0.0
+    friction_stribeck_nm: float = 0.0
+    stribeck_velocity_rads: float = 1.0
+    stribeck_alpha: float = 2.0
+    params: Path | None = None
+
+    @property
+    def spec(self):
+        """The servo's ``ServoSpec`` at this supply voltage."""
+        return SERVO_SPECS[self.model].at_voltage(self.supply_voltage)
 
 
 @dataclass(frozen=True)
@@ -268,15 +290,37 @@ def _joint(t: Table, kind: str) -> JointConfig:
         t.fail(f"expected a range of at most 720 degrees, got [{lo}, {hi}]", "limits_deg")
     max_rate = t.get("max_rate_dps", float, check=positive)
     max_accel = t.get("max_accel_dps2", float, check=positive)
-    servo = _servo(t.table("servo"), kind)
+    servo = _servo(t.table("servo"), kind, name)
     t.finish()
     return JointConfig(name=name, axis=axis, limits=(math.radians(lo), math.radians(hi)),
                        max_rate=math.radians(max_rate), max_accel=math.radians(max_accel), servo=servo)
 
 
-def _servo(t: Table, kind: str) -> ServoConfig:
+#: The servo plant keys of [joints.servo] (SI units): (key, spec attribute, check).
+PLANT_KEYS = (("supply_voltage", "voltage", positive), ("armature_kgm2", "armature", positive),
+              ("friction_coulomb_nm", "frictionloss", non_negative),
+              ("friction_viscous_nms", "viscous_friction", non_negative),
+              ("friction_stribeck_nm", "stribeck", non_negative),
+              ("stribeck_velocity_rads", "stribeck_velocity", positive),
+              ("stribeck_alpha", "stribeck_alpha", positive),
+              ("kp_divisor", "default_kp_divisor", positive))
+
+
+def _servo(t: Table, kind: str, joint: str) -> ServoConfig:
     model = t.get("model", str, check=one_of(*SERVO_MODELS))
+    spec = SERVO_SPECS[model]
     servo_id = t.get("id", int, None if kind == "sim" else ..., check=in_range(0, 252))
+    params_path, included = _included_params(t, joint)
+    plant = {}
+    for key, attr, check in PLANT_KEYS:
+        if included is not None and key in included.data:
+            if key in t.data:
+                t.fail(f"also set in {params_path} [{joint}]; keep one of the two", key)
+            plant[key] = float(included.get(key, float, check=check))
+        else:
+            plant[key] = float(t.get(key, float, getattr(spec, attr), check=check))
+    if included is not None:
+        included.finish()
     cfg = ServoConfig(
         model=model, id=servo_id,
         zero_offset_ticks=t.get("zero_offset_ticks", int, 2048, check=in_range(0, TICKS_PER_TURN - 1)),
@@ -288,9 +332,26 @@ def _servo(t: Table, kind: str) -> ServoConfig:
         d_gain=t.get("d_gain", int, DEFAULT_D_GAIN[model], check=in_range(0, 16383)),
         feedforward_1st_gain=t.get("feedforward_1st_gain", int, 0, check=in_range(0, 16383)),
         feedforward_2nd_gain=t.get("feedforward_2nd_gain", int, 0, check=in_range(0, 16383)),
-        kp_divisor=float(t.get("kp_divisor", float, 128.0, check=positive)))
+        params=params_path, **plant)
     t.finish()
     return cfg
+
+
+def _included_params(t: Table, joint: str):
+    """(path, Table of [<joint>] in the ``params`` file) or (None, {}) without one. The file
+    (relative to the config) holds one table per joint name; its ``fit`` subtable (fit
+    quality, written by ``quatgimbal identify``) is for people and ignored here."""
+    name = t.get("params", str, None)
+    if name is None:
+        return None, None
+    path = (t.path.parent / name).resolve()
+    data = read_toml(path, f"no such servo parameter file (named by {t.where('params')} in {t.path})")
+    if joint not in data:
+        raise ConfigError(f"{path}: no table [{joint}] for joint {joint!r} (named by {t.where('params')} in "
+                          f"{t.path}); tables here: {', '.join(sorted(data)) or 'none'}")
+    included = Table(path, joint, data[joint])
+    included.used.add("fit")
+    return path, included
 
 
 def _check_chain(top: Table, joints: tuple[JointConfig, ...], kind: str) -> None:

@@ -100,6 +100,10 @@ def positive(v):
     return None if v > 0 else f"expected a positive number, got {v!r}"
 
 
+def non_negative(v):
+    return None if v >= 0 else f"expected a number >= 0, got {v!r}"
+
+
 def unit_vector(table: Table, name: str, value: tuple[float, ...]) -> tuple[float, ...]:
     n = math.sqrt(sum(x * x for x in value))
     if abs(n - 1.0) > 1e-6:

@@ -106,6 +106,8 @@ class SimGimbal(Gimbal):
         self._drive = [(s, float(j.direction), j.zero_offset_ticks * RAD_PER_TICK, j.actuator_id)
                        for s, j in zip(self._servos, joints)]
         self._integrating = any(s.integrating for s in self._servos)
+        # joints with a Stribeck term: their frictionloss follows the velocity every step
+        self._stribeck = [j for j in joints if j.stribeck > 0.0]
         # the vehicle hinges: target angles and rates since _base_t
         self._base = self._gm.base_joints
         self._base_angles = np.zeros(3)
@@ -416,7 +418,7 @@ class SimGimbal(Gimbal):
             arrival = servo.next_goal_time()
             if arrival < next_goal:
                 next_goal = arrival
-        if self._integrating or self._base_moving:
+        if self._integrating or self._base_moving or self._stribeck:
             busy = math.inf
         self._busy_until = busy
         self._next_goal = next_goal
@@ -429,8 +431,10 @@ class SimGimbal(Gimbal):
         while self._steps < end:
             s = self._steps
             t = s * dt
-            if t >= self._busy_until and self._next_goal > t:
-                quiet = min(end, self._step_at(self._next_goal)) - s
+            goal_step = self._step_at(self._next_goal)
+            # compare step indices: a goal due within rounding of this step is not "later"
+            if t >= self._busy_until and goal_step > s:
+                quiet = min(end, goal_step) - s
                 self._write_servo_targets(t)  # the rest position: profiles have ended
                 step2(m, d)  # completes the step whose step1 ran last
                 if quiet > 1:
@@ -441,6 +445,7 @@ class SimGimbal(Gimbal):
             busy = min(end, max(s + 1, self._step_at(self._busy_until)))
             write_base = self._base_moving
             integrate = self._integrating
+            stribeck = self._stribeck
             ctrl, drive = self._ctrl, self._drive
             for k in range(s, busy):
                 tk = k * dt
@@ -450,11 +455,19 @@ class SimGimbal(Gimbal):
                     ctrl[aid] = sign * (servo.drive_target(tk) - zero)
                 if write_base:
                     self._write_base_targets(tk)
+                if stribeck:
+                    self._write_stribeck_friction()
                 step2(m, d)
                 step1(m, d)
             self._steps = busy
             if self._next_goal <= busy * dt:  # a delayed goal arrived: new profile ends
                 self._refresh_schedule()
+
+    def _write_stribeck_friction(self) -> None:
+        """dof_frictionloss := Coulomb + Stribeck at the present velocity (M2)."""
+        m, qvel = self._m, self._qvel
+        for j in self._stribeck:
+            m.dof_frictionloss[j.dof_adr] = j.friction_at(float(qvel[j.dof_adr]))
 
     def _hold_here(self) -> None:
         """Every servo's goal := its present position (what "hold" means on exit)."""

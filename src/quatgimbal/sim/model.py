@@ -7,7 +7,8 @@ The config is the one truth; the MJCF holds geometry and placeholders. After loa
 * per servo, from :mod:`quatgimbal.servo` and ``joints[i].servo``: the ``position``
   actuator's kp (``gainprm[0]``, ``biasprm[1]``), kv = the D term (``biasprm[2]``) and
   force range (± stall torque · PWM Limit / 885), joint damping (back-EMF K²/R plus
-  viscous friction), armature and frictionloss;
+  viscous friction), armature and frictionloss (Coulomb; plus Stribeck, rewritten every
+  physics step by the backend when the config sets ``friction_stribeck_nm``);
 * the payload body's mass (inertia scaled with it), centre of mass offset
   (``payload.imbalance_mm`` → ``body_ipos``) and rotation (``payload.rotation_xyzw`` →
   ``body_quat``), and the payload camera's orientation (looking along ``payload.forward``);
@@ -25,6 +26,7 @@ are converted with :func:`xyzw_from_mujoco` / :func:`mujoco_from_xyzw`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +34,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import ConfigError, MissingDependency
-from ..servo import SERVO_SPECS, ServoGains, ServoSettings, ServoSpec, servo_gains
+from ..servo import ServoGains, ServoSettings, ServoSpec, servo_gains
 
 #: The vehicle hinges, outer to inner (Z-Y-X: yaw, pitch, roll) and their axes.
 BASE_JOINTS = ("base_yaw", "base_pitch", "base_roll")
@@ -70,7 +72,9 @@ def mujoco_from_xyzw(xyzw) -> np.ndarray:
 class ServoJoint:
     """One gimbal joint of the compiled model and the servo behind it.
 
-    ``zero_offset_ticks`` / ``direction`` map the joint angle q (rad) to servo ticks:
+    ``armature`` kg·m², ``frictionloss`` (Coulomb) N·m and the optional Stribeck term
+    (``stribeck`` N·m, ``stribeck_velocity`` rad/s, ``stribeck_alpha``) are the config's
+    ``[joints.servo]`` plant keys. ``zero_offset_ticks`` / ``direction`` map the joint angle q (rad) to servo ticks:
     ``ticks = zero_offset_ticks + direction · q · 4096/2π``. ``damping_on`` (torque on:
     back-EMF + viscous) and ``damping_off`` (torque off: viscous only) in N·m·s/rad.
     """
@@ -90,6 +94,16 @@ class ServoJoint:
     damping_off: float
     armature: float
     frictionloss: float
+    stribeck: float = 0.0
+    stribeck_velocity: float = 1.0
+    stribeck_alpha: float = 2.0
+
+    def friction_at(self, velocity: float) -> float:
+        """The M2 friction budget (N·m) at ``velocity`` rad/s: Coulomb plus the Stribeck
+        term ``stribeck·exp(−|ω/ω_s|^α)`` (servo-identification.md); Coulomb alone for M1."""
+        if self.stribeck <= 0.0:
+            return self.frictionloss
+        return self.frictionloss + self.stribeck * math.exp(-abs(velocity / self.stribeck_velocity) ** self.stribeck_alpha)
 
 
 @dataclass(frozen=True)
@@ -160,16 +174,6 @@ def _id(mujoco, model, objtype, name: str, what: str, where: str) -> int:
     return int(i)
 
 
-def _servo_physics(servo_cfg, spec: ServoSpec) -> tuple[float, float, float]:
-    """(armature kg·m², frictionloss N·m, viscous N·m·s/rad): the config's values where it
-    has them (keys ``armature``, ``frictionloss``, ``viscous_friction``), else the spec's."""
-    values = []
-    for key in ("armature", "frictionloss", "viscous_friction"):
-        value = getattr(servo_cfg, key, None)
-        values.append(float(getattr(spec, key) if value is None else value))
-    return tuple(values)
-
-
 def _configure_joint(mujoco, model, cfg, index: int, where: str) -> ServoJoint:
     jc = cfg.joints[index]
     key = f"joints[{index}] ({jc.name!r})"
@@ -184,13 +188,14 @@ def _configure_joint(mujoco, model, cfg, index: int, where: str) -> ServoJoint:
     if aid < 0 or model.actuator_trnid[aid, 0] != jid or \
             model.actuator_biastype[aid] != mujoco.mjtBias.mjBIAS_AFFINE:
         raise ConfigError(f"{where}: {key}: expected a <position> actuator named {jc.name!r} on joint {jc.name!r}")
-    spec = SERVO_SPECS[jc.servo.model]
+    spec = jc.servo.spec  # at the config's supply voltage
     settings = ServoSettings.from_config(jc.servo)
     gains = servo_gains(spec, settings)
     if gains.kp <= 0.0 and (settings.feedforward_1st_gain or settings.feedforward_2nd_gain or settings.i_gain):
         raise ConfigError(f"{cfg.path}: joints[{index}].servo.p_gain: 0 with feedforward or I gains cannot be "
                           f"simulated with a position actuator; set a P gain > 0")
-    armature, frictionloss, viscous = _servo_physics(jc.servo, spec)
+    sc = jc.servo
+    armature, frictionloss, viscous = sc.armature_kgm2, sc.friction_coulomb_nm, sc.friction_viscous_nms
     dof = int(model.jnt_dofadr[jid])
     model.jnt_axis[jid] = jc.axis
     model.jnt_range[jid] = jc.limits
@@ -210,7 +215,8 @@ def _configure_joint(mujoco, model, cfg, index: int, where: str) -> ServoJoint:
                       actuator_id=int(aid), limits=tuple(jc.limits), spec=spec, settings=settings, gains=gains,
                       zero_offset_ticks=jc.servo.zero_offset_ticks, direction=jc.servo.direction,
                       damping_on=spec.back_emf_damping + viscous, damping_off=viscous,
-                      armature=armature, frictionloss=frictionloss)
+                      armature=armature, frictionloss=frictionloss, stribeck=sc.friction_stribeck_nm,
+                      stribeck_velocity=sc.stribeck_velocity_rads, stribeck_alpha=sc.stribeck_alpha)
 
 
 def _check_no_extra_joints(mujoco, model, joints, where: str) -> None:
