@@ -85,16 +85,19 @@ def test_config_values_are_written_into_the_model(path):
     gm = load_model(cfg)
     m = gm.model
     for jc, j in zip(cfg.joints, gm.joints):
-        spec = SERVO_SPECS[jc.servo.model]
+        spec = jc.servo.spec  # at the config's supply voltage
         gains = servo_gains(spec, ServoSettings.from_config(jc.servo))
         np.testing.assert_array_equal(m.jnt_axis[j.joint_id], jc.axis)
         np.testing.assert_array_equal(m.jnt_range[j.joint_id], jc.limits)
         assert m.actuator_gainprm[j.actuator_id, 0] == gains.kp == -m.actuator_biasprm[j.actuator_id, 1]
         assert -m.actuator_biasprm[j.actuator_id, 2] == gains.kd
-        assert tuple(m.actuator_forcerange[j.actuator_id]) == (-spec.stall_torque, spec.stall_torque)
+        np.testing.assert_allclose(m.actuator_forcerange[j.actuator_id], (-spec.stall_torque, spec.stall_torque))
         assert m.dof_damping[j.dof_adr] == pytest.approx(spec.back_emf_damping + spec.viscous_friction)
         assert m.dof_armature[j.dof_adr] == spec.armature == jc.servo.armature_kgm2
         assert m.dof_frictionloss[j.dof_adr] == spec.frictionloss == jc.servo.friction_coulomb_nm
+        if jc.servo.model == "XL330-M288":  # the published M1 motor: stall kt·V/R, back-EMF kt²/R
+            assert m.actuator_forcerange[j.actuator_id, 1] == pytest.approx(0.3867 * 5.0 / 4.017)
+            assert m.dof_damping[j.dof_adr] == pytest.approx(0.3867 ** 2 / 4.017 + 0.003662)
     np.testing.assert_allclose(m.body_ipos[gm.payload_body], [0.003, -0.002, 0.005])
     assert m.body_mass[gm.payload_body] == 0.5
     assert m.opt.timestep == cfg.backend.timestep
