@@ -203,7 +203,9 @@ def test_servo_params_errors(tmp_path):
         config.load(path)
     (tmp_path / "p.toml").write_text('[yaw]\narmature_kgm2 = 0.07\n')
     path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"\narmature_kgm2 = 0.1')
-    assert_config_error(path, "joints[0].servo.armature_kgm2", "also set in .*p.toml")
+    assert_config_error(path, "joints[0].servo.armature_kgm2", r"0.1 here but 0.07 in .*p.toml \[yaw\]")
+    path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"\narmature_kgm2 = 0.07')
+    assert config.load(path).joints[0].servo.armature_kgm2 == 0.07  # the same value twice is fine
     (tmp_path / "p.toml").write_text('[yaw]\nfriction_coulomb_nm = -1\n')
     path = edited(tmp_path, 'model = "XM430-W350"', 'model = "XM430-W350"\nparams = "p.toml"')
     with pytest.raises(ConfigError, match=r"p.toml: yaw.friction_coulomb_nm: expected a number >= 0"):

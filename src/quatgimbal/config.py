@@ -50,7 +50,8 @@ class ServoConfig:
     ``friction_coulomb_nm``, ``friction_viscous_nms`` (on top of the back-EMF), and the
     optional Stribeck term ``friction_stribeck_nm`` (0 = off), ``stribeck_velocity_rads``,
     ``stribeck_alpha``. ``params`` is the file they were included from, if any
-    (``params = "servo-params.toml"``, e.g. written by ``quatgimbal identify``).
+    (``params = "servo-params.toml"``, e.g. written by ``quatgimbal identify``); a key set
+    both there and in the config must have the same value.
     """
 
     model: str
@@ -314,8 +315,9 @@ def _servo(t: Table, kind: str, joint: str) -> ServoConfig:
     plant = {}
     for key, attr, check in PLANT_KEYS:
         if included is not None and key in included.data:
-            if key in t.data:
-                t.fail(f"also set in {params_path} [{joint}]; keep one of the two", key)
+            if key in t.data and t.get(key, float) != included.data[key]:
+                t.fail(f"{t.data[key]!r} here but {included.data[key]!r} in {params_path} [{joint}]; "
+                       f"keep one of the two", key)
             plant[key] = float(included.get(key, float, check=check))
         else:
             plant[key] = float(t.get(key, float, getattr(spec, attr), check=check))

@@ -9,8 +9,9 @@ servo model (profile, P gain, feedforward, tick quantization) included.
 
 Raw servo ticks are the physical mounting: joint angle = direction · (ticks − zero offset)
 · 2π / 4096, with the config's zero offset and direction (what a real gimbal's horns and
-brackets fix). The twin's physics uses the config's gains; the backend writes the same
-values, and a host that writes others is reported in ``TwinGimbal.gain_writes``.
+brackets fix). The twin's physics starts with the config's gains; the backend writes the same
+values; a host that writes others (e.g. ``quatgimbal identify``) changes the twin's servo like
+a real one, and is reported in ``TwinGimbal.gain_writes``.
 """
 
 from __future__ import annotations
@@ -89,6 +90,9 @@ class TwinPlant:
         s = self.servo.settings
         if written != (s.p_gain, s.i_gain, s.d_gain, s.feedforward_1st_gain, s.feedforward_2nd_gain):
             self.twin.gain_writes[self.index] = written
+            self.twin.sim.set_servo_settings(self.index, dataclasses.replace(
+                s, p_gain=position_p, i_gain=position_i, d_gain=position_d,
+                feedforward_1st_gain=feedforward_1st, feedforward_2nd_gain=feedforward_2nd))
 
     def set_goal(self, goal_ticks: float, profile_velocity: int, profile_acceleration: int, *,
                  time_based: bool, t: float) -> None:

@@ -18,6 +18,7 @@ orientation, gyro and accelerometer.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -229,6 +230,27 @@ class SimGimbal(Gimbal):
         if settings is not None and settings != servo.settings:
             servo.set_settings(settings)
         servo.set_goal(int(goal_ticks), self._steps * self._dt)
+        self._refresh_schedule()
+
+    def set_servo_settings(self, index: int, settings) -> None:
+        """New control-table gains (``ServoSettings``) for one servo, as written to its
+        registers: the firmware model and the joint's ``position`` actuator (kp, kv, force
+        range) change at once. A P of 0 with feedforward or I cannot be simulated (see
+        ``sim.model``) and raises ValueError."""
+        from ..servo import servo_gains
+
+        self._check_open()
+        servo, j = self._servos[index], self._gm.joints[index]
+        gains = servo_gains(j.spec, settings)
+        if gains.kp <= 0.0 and (settings.feedforward_1st_gain or settings.feedforward_2nd_gain or settings.i_gain):
+            raise ValueError(f"{j.name}: P gain 0 with feedforward or I gains cannot be simulated")
+        servo.set_settings(settings)
+        j = dataclasses.replace(j, settings=settings, gains=gains)
+        self._gm.joints = self._gm.joints[:index] + (j,) + self._gm.joints[index + 1:]
+        m = self._m
+        m.actuator_forcerange[j.actuator_id] = (-gains.torque_limit, gains.torque_limit)
+        self._set_joint_torque(index, self._joint_torque[index])
+        self._integrating = any(s.integrating for s in self._servos)
         self._refresh_schedule()
 
     def servo_present(self, index: int) -> tuple[float, float, float]:

@@ -318,3 +318,15 @@ def payload_orientation(gm: GimbalModel, data, in_base: bool = False) -> np.ndar
 def angle_limits(gm: GimbalModel) -> np.ndarray:
     """Joint limits (n, 2) in rad, config order."""
     return np.array([j.limits for j in gm.joints], dtype=np.float64)
+
+
+def rigid_inertia(gm: GimbalModel, angles) -> np.ndarray:
+    """Each joint's rigid-body inertia about its axis (kg·m², config order) at ``angles``
+    (rad) with the others held: the joint-space mass matrix's diagonal minus the armature.
+    What ``identify`` subtracts from a fitted effective inertia to get the armature."""
+    mujoco = import_mujoco()
+    data = mujoco.MjData(gm.model)
+    set_joint_angles(gm, data, angles)
+    full = np.zeros((gm.model.nv, gm.model.nv))
+    mujoco.mj_fullM(gm.model, data, full)
+    return np.array([full[j.dof_adr, j.dof_adr] - gm.model.dof_armature[j.dof_adr] for j in gm.joints])

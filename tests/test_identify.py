@@ -1,0 +1,121 @@
+"""``quatgimbal identify`` on the emulator: a twin whose servos differ far from the defaults.
+
+The emulator serves ``dxl-pan-tilt-xl330`` with a twin config that includes other servo
+parameters; ``identify`` runs against the shipped config (the defaults) through the real
+dynamixel-sdk, must recover armature, Coulomb and viscous friction and the P divisor within
+10 %, and the simulator with the identified parameters must predict a held-out run of the
+twin within 0.2° RMS per joint (the defaults' prediction error is printed as the "before").
+"""
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quatgimbal import config
+from quatgimbal.cli import main
+from quatgimbal.cli.plot import read_run
+from quatgimbal.servo import SERVO_SPECS
+
+from test_end_to_end import start_emulator, stop
+
+ROOT = Path(__file__).resolve().parents[1]
+DXL = ROOT / "configs/dxl-pan-tilt-xl330.toml"
+SIM = ROOT / "configs/sim-pan-tilt-xl330.toml"
+HELD_OUT = str(ROOT / "configs/trajectories/euler.toml")
+XL330 = SERVO_SPECS["XL330-M288"]
+
+#: Two "real gimbals" far from the published XL330 defaults.
+TWINS = {
+    "heavy-sticky": {"armature_kgm2": 3 * XL330.armature, "friction_coulomb_nm": 5 * XL330.frictionloss,
+                     "friction_viscous_nms": 3 * XL330.viscous_friction, "kp_divisor": 128.0},
+    "worn-slow": {"armature_kgm2": 2 * XL330.armature, "friction_coulomb_nm": 3 * XL330.frictionloss,
+                  "friction_viscous_nms": 5 * XL330.viscous_friction, "kp_divisor": 384.0},
+}
+FITTED = ("armature_kgm2", "friction_coulomb_nm", "friction_viscous_nms", "kp_divisor")
+
+
+def _with_params(source: Path, target: Path, params_file: str | None, extra: str = "") -> Path:
+    """A copy of ``source`` in ``target``'s folder: absolute model paths, a loaded-machine
+    latency timer, and ``params = params_file`` under every [joints.servo]."""
+    text = source.read_text().replace('"../sim/', f'"{ROOT}/sim/').replace("latency_timer_ms = 1\n",
+                                                                           "latency_timer_ms = 10\n")
+    if params_file:
+        text = text.replace("[joints.servo]\n", f'[joints.servo]\nparams = "{params_file}"\n')
+    text = text.replace("[backend]\n", f"[backend]\n{extra}")
+    target.write_text(text)
+    return target
+
+
+def _joint_columns(folder: Path, names) -> np.ndarray:
+    run = read_run(folder)
+    keep = run["t"] >= 0.0
+    return run["t"][keep], np.column_stack([run[f"meas_{n}_rad"][keep] for n in names])
+
+
+@pytest.mark.parametrize("twin", list(TWINS))
+def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin, capsys):
+    truth = TWINS[twin]
+    (tmp_path / "twin-params.toml").write_text(
+        "".join(f"[{j}]\n" + "".join(f"{k} = {v!r}\n" for k, v in truth.items()) for j in ("pan", "tilt")))
+    twin_cfg = _with_params(DXL, tmp_path / "twin.toml", "twin-params.toml")
+    host_cfg = _with_params(DXL, tmp_path / "host.toml", None)
+    proc, port = start_emulator("--config", str(twin_cfg))
+    try:
+        assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id")]) == 0
+        assert main(["run", HELD_OUT, "--config", str(host_cfg), "--port", port, "--out",
+                     str(tmp_path / "held-out")]) == 0
+    finally:
+        stop(proc)
+    out = capsys.readouterr().out
+    identified = tomllib.loads((tmp_path / "id/servo-params.toml").read_text())
+    assert (tmp_path / "id/report.png").stat().st_size > 10_000
+    for joint in ("pan", "tilt"):
+        for key in FITTED:
+            got, want = identified[joint][key], truth[key]
+            assert got == pytest.approx(want, rel=0.10), f"{twin} {joint}.{key}: {got:.4g}, truth {want:.4g}\n{out}"
+
+    # the simulator predicts the held-out run: defaults (before) and identified (after)
+    latency = np.mean([identified[j]["fit"]["latency_s"] for j in ("pan", "tilt")])
+    (tmp_path / "servo-params.toml").write_text((tmp_path / "id/servo-params.toml").read_text())
+    before_cfg = _with_params(SIM, tmp_path / "sim-before.toml", None, f"latency_s = {latency:.4f}\n")
+    after_cfg = _with_params(SIM, tmp_path / "sim-after.toml", "servo-params.toml", f"latency_s = {latency:.4f}\n")
+    names = config.load(after_cfg).joint_names
+    t_twin, q_twin = _joint_columns(tmp_path / "held-out", names)
+    rms = {}
+    for label, cfg in (("before", before_cfg), ("after", after_cfg)):
+        assert main(["run", HELD_OUT, "--config", str(cfg), "--out", str(tmp_path / label)]) == 0
+        t_sim, q_sim = _joint_columns(tmp_path / label, names)
+        n = min(len(t_sim), len(t_twin))
+        assert np.allclose(t_sim[:n], t_twin[:n])
+        rms[label] = np.degrees(np.sqrt(np.mean((q_sim[:n] - q_twin[:n]) ** 2, axis=0)))
+    print(f"{twin}: held-out prediction RMS per joint (deg): before {rms['before'].round(3).tolist()}, "
+          f"after {rms['after'].round(3).tolist()}")
+    assert np.all(rms["after"] < 0.2), rms
+    assert np.all(rms["after"] < rms["before"])
+
+
+def test_identify_names_an_unknown_joint(tmp_path, capsys):
+    assert main(["identify", "--config", str(SIM), "--joints", "roll", "--out", str(tmp_path)]) != 0
+    err = capsys.readouterr().err
+    assert "--joints: no joint named 'roll' (joints: pan, tilt)" in err and "Traceback" not in err
+
+
+def test_identify_on_the_simulator_recovers_its_own_model(tmp_path):
+    assert main(["identify", "--config", str(SIM), "--joints", "tilt", "--out", str(tmp_path)]) == 0
+    got = tomllib.loads((tmp_path / "servo-params.toml").read_text())
+    assert set(got) == {"tilt"}
+    cfg = config.load(SIM).joints[1].servo
+    assert got["tilt"]["armature_kgm2"] == pytest.approx(cfg.armature_kgm2, rel=0.1)
+    assert got["tilt"]["kp_divisor"] == pytest.approx(cfg.kp_divisor, rel=0.1)
+    assert got["tilt"]["fit"]["rms_after_deg"] < 0.1
+    assert math.isfinite(got["tilt"]["fit"]["latency_s"])
+    # the written file is a valid include (supply_voltage 5.0 is in both: the same value is fine)
+    text = SIM.read_text().replace('"../sim/', f'"{ROOT}/sim/')
+    second = text.index("[joints.servo]\n", text.index("[joints.servo]\n") + 1)
+    text = text[:second] + '[joints.servo]\nparams = "servo-params.toml"\n' + text[second + len("[joints.servo]\n"):]
+    (tmp_path / "sim.toml").write_text(text)
+    loaded = config.load(tmp_path / "sim.toml")
+    assert loaded.joints[1].servo.armature_kgm2 == pytest.approx(got["tilt"]["armature_kgm2"])
