@@ -30,7 +30,7 @@ XL330 = SERVO_SPECS["XL330-M288"]
 #: Two "real gimbals" far from the published XL330 defaults.
 TWINS = {
     "heavy-sticky": {"armature_kgm2": 3 * XL330.armature, "friction_coulomb_nm": 5 * XL330.frictionloss,
-                     "friction_viscous_nms": 3 * XL330.viscous_friction, "kp_divisor": 128.0},
+                     "friction_viscous_nms": 4 * XL330.viscous_friction, "kp_divisor": 128.0},
     "worn-slow": {"armature_kgm2": 2 * XL330.armature, "friction_coulomb_nm": 3 * XL330.frictionloss,
                   "friction_viscous_nms": 5 * XL330.viscous_friction, "kp_divisor": 384.0},
 }
@@ -39,9 +39,10 @@ FITTED = ("armature_kgm2", "friction_coulomb_nm", "friction_viscous_nms", "kp_di
 
 def _with_params(source: Path, target: Path, params_file: str | None, extra: str = "") -> Path:
     """A copy of ``source`` in ``target``'s folder: absolute model paths, a loaded-machine
-    latency timer, and ``params = params_file`` under every [joints.servo]."""
-    text = source.read_text().replace('"../sim/', f'"{ROOT}/sim/').replace("latency_timer_ms = 1\n",
-                                                                           "latency_timer_ms = 10\n")
+    latency timer and no bus watchdog (a 2-core CI machine can stall the host loop for
+    100 ms), and ``params = params_file`` under every [joints.servo]."""
+    text = source.read_text().replace('"../sim/', f'"{ROOT}/sim/').replace(
+        "latency_timer_ms = 1\n", "latency_timer_ms = 10\n").replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 0")
     if params_file:
         text = text.replace("[joints.servo]\n", f'[joints.servo]\nparams = "{params_file}"\n')
     text = text.replace("[backend]\n", f"[backend]\n{extra}")
@@ -78,7 +79,8 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
             assert got == pytest.approx(want, rel=0.10), f"{twin} {joint}.{key}: {got:.4g}, truth {want:.4g}\n{out}"
 
     # the simulator predicts the held-out run: defaults (before) and identified (after)
-    latency = np.mean([identified[j]["fit"]["latency_s"] for j in ("pan", "tilt")])
+    # a fitted latency below 0 (readings later than their timestamps) means none for the sim
+    latency = max(0.0, float(np.mean([identified[j]["fit"]["latency_s"] for j in ("pan", "tilt")])))
     (tmp_path / "servo-params.toml").write_text((tmp_path / "id/servo-params.toml").read_text())
     before_cfg = _with_params(SIM, tmp_path / "sim-before.toml", None, f"latency_s = {latency:.4f}\n")
     after_cfg = _with_params(SIM, tmp_path / "sim-after.toml", "servo-params.toml", f"latency_s = {latency:.4f}\n")

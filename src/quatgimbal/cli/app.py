@@ -19,7 +19,7 @@ from ..errors import QuatgimbalError
 EXIT_ERROR = 2
 EXIT_INTERRUPT = 130
 #: the modules of this package that add commands, in --help order
-COMMAND_MODULES = ("demo", "motion", "plot", "servos", "replay", "identify")
+COMMAND_MODULES = ("demo", "motion", "plot", "servos", "replay", "identify", "characterize")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -75,7 +75,7 @@ def fit_records(cfg, records, loads) -> tuple[dict, list]:
         goals = np.rint(rec.cmd / RAD_PER_TICK) * RAD_PER_TICK  # what the servo was sent
         guess = PlantParams(inertia=servo.armature_kgm2 + loads[rec.index], viscous=servo.friction_viscous_nms,
                             coulomb=servo.friction_coulomb_nm, p_scale=1.0, latency=0.005)
-        problems.append((split_segments(rec.t, goals, rec.meas), known_servo(servo), guess))
+        problems.append((split_segments(rec.t_meas, goals, rec.meas, t_cmd=rec.t_cmd), known_servo(servo), guess))
     results = identify(problems)
     tables = {}
     for rec, result in zip(records, results):
@@ -99,7 +99,7 @@ def write_report(path: Path, records, results) -> None:
     for ax, rec, result in zip(axes[:, 0], records, results):
         from ..servo.identify import RAD_PER_TICK, split_segments
 
-        segs = split_segments(rec.t, np.rint(rec.cmd / RAD_PER_TICK) * RAD_PER_TICK, rec.meas)
+        segs = split_segments(rec.t_meas, np.rint(rec.cmd / RAD_PER_TICK) * RAD_PER_TICK, rec.meas, t_cmd=rec.t_cmd)
         offset = 0.0
         for k, seg in enumerate(segs):
             n = len(seg.t)

@@ -23,9 +23,11 @@ RATE_HZ = 200.0
 
 @dataclass
 class JointRecord:
-    """One joint's experiment: ``t`` (N,) s from the programme's start, ``cmd`` (N,) rad
-    sent at ``t``, ``meas`` (N,) rad read at ``t`` (before that tick's command), ``parts``
-    [(name, t_start, t_end)], ``folder`` the run record (or None)."""
+    """One joint's experiment: ``t`` (N,) s, the ticks from the programme's start;
+    ``cmd`` (N,) rad sent at gimbal time ``t_cmd`` (N,) s, ``meas`` (N,) rad read at
+    gimbal time ``t_meas`` (N,) s (before that tick's command; the backend's own clock, so
+    a late tick is placed where it really was); ``parts`` [(name, t_start, t_end)] in
+    programme time; ``folder`` the run record (or None)."""
 
     joint: str
     index: int
@@ -33,6 +35,8 @@ class JointRecord:
     cmd: np.ndarray
     meas: np.ndarray
     parts: list
+    t_cmd: np.ndarray
+    t_meas: np.ndarray
     folder: Path | None = None
 
 
@@ -42,7 +46,7 @@ def home_angles(cfg) -> np.ndarray:
 
 
 #: The large steps ask the motor for this multiple of its stall torque at first.
-SATURATION = 2.0
+SATURATION = 1.5
 
 
 def identification_config(cfg):
@@ -76,7 +80,7 @@ def large_step(lo: float, hi: float, center: float = 0.0, large_deg: float = 30.
 
 def excitation(lo: float, hi: float, max_rate: float, rate_hz: float = RATE_HZ, *, center: float = 0.0,
                large_deg: float = 30.0, small_deg: float = 3.0, chirp=(0.5, 10.0), chirp_time: float = 4.0,
-               chirp_deg: float = 5.0, sweep_dps=(20.0, 60.0)):
+               chirp_deg: float = 5.0, sweep_dps=(20.0, 60.0, 120.0)):
     """``(t, angle, parts)`` of one joint's identification programme at ``rate_hz``: a
     hold, small steps (±``small_deg``), large steps (±``large_deg``, which saturate the
     motor: that fixes the torque scale), a log chirp ``chirp`` Hz over ``chirp_time`` s
@@ -133,17 +137,17 @@ def play_joint(gimbal, chain, cfg, index: int, t, angle, parts, *, out: Path | N
     angles = np.repeat(home_angles(cfg)[None, :], len(t), axis=0)
     angles[:, index] = angle
     traj = sampled_joint_trajectory(np.asarray(t, float), angles, chain.forward(angles), chain.names)
-    rows: list[tuple[float, float, float]] = []
+    rows: list[tuple[float, float, float, float, float]] = []
 
-    def observe(tick_t, state, cmd):
-        rows.append((tick_t, float(cmd[index]), float(state.positions[index])))
+    def observe(tick_t, state, cmd):  # called right after the tick's command
+        rows.append((tick_t, float(cmd[index]), float(state.positions[index]), gimbal.now(), state.t))
 
     run(traj, gimbal, chain, rate_hz, out=out, config=cfg, observers=[observe], progress=progress,
         extra_summary={"experiment": {"joint": chain.names[index], "parts": parts}})
     data = np.array(rows)
     data = data[data[:, 0] >= -1e-9]
     return JointRecord(joint=chain.names[index], index=index, t=data[:, 0], cmd=data[:, 1], meas=data[:, 2],
-                       parts=parts, folder=out)
+                       parts=parts, t_cmd=data[:, 3], t_meas=data[:, 4], folder=out)
 
 
 def identification_runs(gimbal, chain, cfg, joints, out: Path | None, progress=None) -> list[JointRecord]:

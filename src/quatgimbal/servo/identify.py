@@ -19,7 +19,8 @@ scale identifiable: in the linear region ``J``, ``b_v``, ``Fc`` and ``s·kp`` ca
 told apart up to one common factor, so the large steps must saturate the motor.
 
 The fit is output error: every segment of the record (from a rest at a hold) is simulated
-from the measured position, and Levenberg-Marquardt minimizes the squared position error,
+from the measured position, and Levenberg-Marquardt minimizes the weighted squared position
+error (weights: quantization and reading-time jitter at the sample's speed, ``SIGMA_Q``, ``SIGMA_T``),
 the candidates of a finite-difference Jacobian simulated side by side as one numpy batch.
 """
 
@@ -33,7 +34,7 @@ import numpy as np
 from .firmware import ServoSettings, servo_gains
 from .specs import RAD_PER_TICK
 
-#: Simulation step of the fit (s): the firmware's 1 kHz control period.
+#: Simulation step of the fit (s): the firmware's 1 kHz control period (and the twin's physics step).
 FIT_STEP = 0.001
 #: A segment starts after a command held this long (s) and the shaft at rest.
 _REST_TIME = 0.25
@@ -87,13 +88,18 @@ class PlantParams:
 @dataclass
 class Segment:
     """A piece of a record that starts at rest: ``t`` (N,) s of the measurements from the
-    segment start, ``meas`` (N,) rad, and the goals ``cmd`` (N,) rad sent at those times;
-    ``goal0`` the goal in force before the first one."""
+    segment start, ``meas`` (N,) rad, the goals ``cmd`` (N,) rad and the times ``t_cmd``
+    (N,) s (same origin) they were sent at; ``goal0`` the goal in force before the first."""
 
     t: np.ndarray
     meas: np.ndarray
     cmd: np.ndarray
     goal0: float
+    t_cmd: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.t_cmd is None:
+            self.t_cmd = self.t
 
 
 @dataclass
@@ -106,16 +112,17 @@ class FitResult:
     rms_before: float
     rms_after: float
     iterations: int
+    cost: float = math.nan
     predicted_before: list = field(default_factory=list)
     predicted_after: list = field(default_factory=list)
 
 
-def split_segments(t, cmd, meas, rest_time: float = _REST_TIME, max_length: float = 8.0) -> list[Segment]:
-    """Cut a record (times ``t`` s, commands ``cmd`` rad, measurements ``meas`` rad, one
-    joint) into segments that each start ``_LEAD`` s before a command change that follows a
-    hold of at least ``rest_time`` s; a segment longer than ``max_length`` s is cut at its
-    next such hold (the state there is a rest again)."""
+def split_segments(t, cmd, meas, rest_time: float = _REST_TIME, t_cmd=None) -> list[Segment]:
+    """Cut a record (measurement times ``t`` s, commands ``cmd`` rad sent at ``t_cmd`` s,
+    default ``t``, measurements ``meas`` rad, one joint) into segments that each start
+    ``_LEAD`` s before a command change that follows a hold of at least ``rest_time`` s."""
     t, cmd, meas = (np.asarray(a, dtype=float) for a in (t, cmd, meas))
+    t_cmd = t if t_cmd is None else np.asarray(t_cmd, dtype=float)
     changes = np.flatnonzero(np.diff(cmd) != 0.0) + 1  # first sample with a new command
     starts = []
     last_change_time = -math.inf
@@ -126,11 +133,9 @@ def split_segments(t, cmd, meas, rest_time: float = _REST_TIME, max_length: floa
                 starts.append(s)
         last_change_time = t[k]
     starts.append(len(t))
-    segments = []
-    for a, b in zip(starts[:-1], starts[1:]):
-        segments.append(Segment(t=t[a:b] - t[a], meas=meas[a:b], cmd=cmd[a:b],
-                                goal0=float(cmd[a - 1]) if a > 0 else float(cmd[a])))
-    return segments
+    return [Segment(t=t[a:b] - t[a], meas=meas[a:b], cmd=cmd[a:b], t_cmd=t_cmd[a:b] - t[a],
+                    goal0=float(cmd[a - 1]) if a > 0 else float(cmd[a]))
+            for a, b in zip(starts[:-1], starts[1:])]
 
 
 class _Joint:
@@ -138,9 +143,10 @@ class _Joint:
 
     def __init__(self, segments: list[Segment], known: KnownServo, h: float):
         self.segments, self.known, self.h = segments, known, h
-        self.length = max(s.t[-1] for s in segments)
+        self.length = max(max(s.t[-1], s.t_cmd[-1]) for s in segments)
         self.q0 = np.array([s.meas[0] for s in segments])
         self.meas = np.concatenate([s.meas for s in segments])
+        self.weights = np.concatenate([_weights(s) for s in segments])
 
     def goals(self, latency: float, steps: int) -> np.ndarray:
         """(S, steps) mean goal over each step [t_k, t_k + h): the goal steps at
@@ -149,7 +155,7 @@ class _Joint:
         grid = np.arange(steps + 1) * h
         out = np.empty((len(self.segments), steps))
         for j, seg in enumerate(self.segments):
-            knots = seg.t + latency  # cmd[i] holds from knots[i] to knots[i + 1]
+            knots = seg.t_cmd + latency  # cmd[i] holds from knots[i] to knots[i + 1]
             x = np.concatenate(([0.0], knots, [grid[-1] + knots[-1] + 1.0]))
             slopes = np.concatenate(([seg.goal0], seg.cmd))
             area = np.concatenate(([0.0], np.cumsum(slopes * np.diff(x))))
@@ -161,6 +167,19 @@ class _Joint:
         h = self.h
         return np.concatenate([q[j, np.minimum(np.rint(s.t / h).astype(int), q.shape[1] - 1)]
                                for j, s in enumerate(self.segments)])
+
+
+#: Measurement noise model of the weights: position quantization (rad, one tick / √12) and
+#: timing jitter (s) of a reading on a busy host; a sample's error budget is
+#: √(σ_q² + (v·σ_t)²) at its speed v, so fast motion (where a late reading looks like a
+#: position error) counts less than slow motion and holds (where friction shows).
+SIGMA_Q = 2.0 * math.pi / 4096 / math.sqrt(12.0)
+SIGMA_T = 0.002
+
+
+def _weights(seg: Segment) -> np.ndarray:
+    speed = np.abs(np.gradient(seg.meas, seg.t)) if len(seg.t) > 1 else np.zeros(len(seg.t))
+    return 1.0 / np.sqrt(SIGMA_Q ** 2 + (speed * SIGMA_T) ** 2)
 
 
 def simulate_lanes(goal, q0, kp, kd, limit, damping, inertia, coulomb, stribeck, stribeck_velocity,
@@ -208,7 +227,7 @@ def _to_x(p: PlantParams, fields) -> np.ndarray:
 def _from_x(x, fields, base: PlantParams) -> PlantParams:
     values = {}
     for name, v in zip(fields, x):
-        values[name] = max(0.0, v / 1000.0) if name == "latency" else math.exp(v)
+        values[name] = min(max(v / 1000.0, -0.02), 0.2) if name == "latency" else math.exp(v)
     return replace(base, **values)
 
 
@@ -262,7 +281,7 @@ def fit(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *, stribe
     best = []
     for i in range(len(problems)):
         group = results[i * k:(i + 1) * k]
-        winner = min(group, key=lambda r: r.rms_after)
+        winner = min(group, key=lambda r: r.cost)
         winner.rms_before = group[0].rms_before
         winner.predicted_before = group[0].predicted_before
         best.append(winner)
@@ -291,7 +310,7 @@ def _fit(problems, *, stribeck: bool, iterations: int, h: float) -> list[FitResu
             first = [p[0] for p in preds]
         trials = []
         for ji, (joint, pred) in enumerate(zip(joints, preds)):
-            r = pred - joint.meas
+            r = (pred - joint.meas) * joint.weights
             costs[ji] = float(r[0] @ r[0])
             jac = ((r[1:] - r[0]) / steps[:, None]).T
             jtj, jtr = jac.T @ jac, jac.T @ r[0]
@@ -306,7 +325,7 @@ def _fit(problems, *, stribeck: bool, iterations: int, h: float) -> list[FitResu
         for ji, (joint, tp) in enumerate(zip(joints, tpreds)):
             if done[ji]:
                 continue
-            rt = tp - joint.meas
+            rt = (tp - joint.meas) * joint.weights
             tc = np.einsum("pm,pm->p", rt, rt)
             best = int(np.argmin(tc))
             if tc[best] < costs[ji]:
@@ -328,12 +347,13 @@ def _fit(problems, *, stribeck: bool, iterations: int, h: float) -> list[FitResu
         results.append(FitResult(params=p, model="M2" if stribeck else "M1",
                                  rms_before=float(np.sqrt(np.mean(rb ** 2))),
                                  rms_after=float(np.sqrt(np.mean(ra ** 2))), iterations=it,
+                                 cost=float(np.sum((ra * joint.weights) ** 2)),
                                  predicted_before=before, predicted_after=after[0]))
     return results
 
 
 #: M2 is kept when it lowers the residual RMS by at least this fraction of M1's.
-STRIBECK_GAIN = 0.2
+STRIBECK_GAIN = 0.3
 
 
 def identify(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *,
