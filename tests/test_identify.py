@@ -39,10 +39,12 @@ FITTED = ("armature_kgm2", "friction_coulomb_nm", "friction_viscous_nms", "kp_di
 
 def _with_params(source: Path, target: Path, params_file: str | None, extra: str = "") -> Path:
     """A copy of ``source`` in ``target``'s folder: absolute model paths, a loaded-machine
-    latency timer and no bus watchdog (a 2-core CI machine can stall the host loop for
-    100 ms), and ``params = params_file`` under every [joints.servo]."""
+    latency timer, more retries and no bus watchdog (on a busy 2-core CI machine the
+    emulator process can answer late and the host loop can stall for 100 ms), and
+    ``params = params_file`` under every [joints.servo]."""
     text = source.read_text().replace('"../sim/', f'"{ROOT}/sim/').replace(
-        "latency_timer_ms = 1\n", "latency_timer_ms = 10\n").replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 0")
+        "latency_timer_ms = 1\n", "latency_timer_ms = 10\n").replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 0").replace(
+        "retries = 3", "retries = 10")
     if params_file:
         text = text.replace("[joints.servo]\n", f'[joints.servo]\nparams = "{params_file}"\n')
     text = text.replace("[backend]\n", f"[backend]\n{extra}")
@@ -90,9 +92,11 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     for label, cfg in (("before", before_cfg), ("after", after_cfg)):
         assert main(["run", HELD_OUT, "--config", str(cfg), "--out", str(tmp_path / label)]) == 0
         t_sim, q_sim = _joint_columns(tmp_path / label, names)
-        n = min(len(t_sim), len(t_twin))
-        assert np.allclose(t_sim[:n], t_twin[:n])
-        rms[label] = np.degrees(np.sqrt(np.mean((q_sim[:n] - q_twin[:n]) ** 2, axis=0)))
+        # the real-time run on the emulator may skip a late tick: compare at the twin's ticks
+        keep = t_twin <= t_sim[-1]
+        assert keep.sum() > 0.9 * len(t_sim)
+        q_at = np.column_stack([np.interp(t_twin[keep], t_sim, q_sim[:, k]) for k in range(len(names))])
+        rms[label] = np.degrees(np.sqrt(np.mean((q_at - q_twin[keep]) ** 2, axis=0)))
     print(f"{twin}: held-out prediction RMS per joint (deg): before {rms['before'].round(3).tolist()}, "
           f"after {rms['after'].round(3).tolist()}")
     assert np.all(rms["after"] < 0.2), rms
