@@ -27,6 +27,8 @@ from dynamixel_sdk import (
 
 from quatgimbal.dynamixel import MODEL_NAMES, model_spec
 from quatgimbal.emulator import EmulatorProcess
+from quatgimbal.emulator.servo import IN_POSITION_TICKS
+from quatgimbal.servo import SERVO_SPECS, TICKS_PER_RAD, ServoSettings, servo_gains
 
 ADDR_TORQUE, ADDR_LED, ADDR_SRL, ADDR_HES = 64, 65, 68, 70
 ADDR_GOAL, ADDR_PRESENT, ADDR_MOVING = 116, 132, 122
@@ -155,12 +157,18 @@ def test_position_moves_toward_the_goal_over_time(link):
         time.sleep(0.05)
         samples.append(link.ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT)))
     assert link.ok(ph.read1ByteTxRx(port, 1, ADDR_MOVING)) == 1
-    assert samples == sorted(samples) and 2048 < samples[0] < samples[-1] < 2548
+    # static friction may hold the shaft for the first few ms of the profile
+    assert samples == sorted(samples) and 2048 <= samples[0] < samples[-1] < 2548
+    # P-only control stops within Coulomb friction's dead band of the goal: frictionloss / kp
+    spec = SERVO_SPECS[link.model]
+    kp = servo_gains(spec, ServoSettings(p_gain=spec.default_p_gain, d_gain=spec.default_d_gain)).kp
+    dead_band = spec.frictionloss / kp * TICKS_PER_RAD
     deadline = time.monotonic() + 3.0
-    while link.ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT)) != 2548:
+    while abs(link.ok(ph.read4ByteTxRx(port, 1, ADDR_PRESENT)) - 2548) > dead_band + 1:
         assert time.monotonic() < deadline, "servo never reached its goal"
         time.sleep(0.02)
-    assert link.ok(ph.read1ByteTxRx(port, 1, 123)) & 0x01  # Moving Status: in position
+    if dead_band + 1 <= IN_POSITION_TICKS:
+        assert link.ok(ph.read1ByteTxRx(port, 1, 123)) & 0x01  # Moving Status: in position
 
 
 def test_goal_outside_position_limits_is_a_data_limit_error(xm):

@@ -18,6 +18,7 @@ from quatgimbal import config
 from quatgimbal.cli import main
 from quatgimbal.cli.plot import read_run
 from quatgimbal.servo import SERVO_SPECS
+from quatgimbal.sim.backend import SimGimbal
 
 from test_end_to_end import start_emulator, stop
 
@@ -52,10 +53,16 @@ def _with_params(source: Path, target: Path, params_file: str | None, extra: str
     return target
 
 
-def _joint_columns(folder: Path, names) -> np.ndarray:
-    run = read_run(folder)
-    keep = run["t"] >= 0.0
-    return run["t"][keep], np.column_stack([run[f"meas_{n}_rad"][keep] for n in names])
+def _replay(cfg_path: Path, t, cmd, start) -> np.ndarray:
+    """The simulator under the twin run's own commands at their tick times (a real-time run
+    on a busy machine may have skipped ticks): the positions it reads at those ticks."""
+    out = []
+    with SimGimbal(config.load(cfg_path), initial_positions=start) as g:
+        for tick, goal in zip(t - t[0], cmd):
+            g.wait_until(tick)
+            out.append(g.read().positions)
+            g.command(goal)
+    return np.array(out)
 
 
 @pytest.mark.parametrize("twin", list(TWINS))
@@ -87,16 +94,15 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     before_cfg = _with_params(SIM, tmp_path / "sim-before.toml", None, f"latency_s = {latency:.4f}\n")
     after_cfg = _with_params(SIM, tmp_path / "sim-after.toml", "servo-params.toml", f"latency_s = {latency:.4f}\n")
     names = config.load(after_cfg).joint_names
-    t_twin, q_twin = _joint_columns(tmp_path / "held-out", names)
+    run = read_run(tmp_path / "held-out")
+    t = run["t"]
+    cmd = np.column_stack([run[f"cmd_{n}_rad"] for n in names])
+    q_twin = np.column_stack([run[f"meas_{n}_rad"] for n in names])
     rms = {}
     for label, cfg in (("before", before_cfg), ("after", after_cfg)):
-        assert main(["run", HELD_OUT, "--config", str(cfg), "--out", str(tmp_path / label)]) == 0
-        t_sim, q_sim = _joint_columns(tmp_path / label, names)
-        # the real-time run on the emulator may skip a late tick: compare at the twin's ticks
-        keep = t_twin <= t_sim[-1]
-        assert keep.sum() > 0.9 * len(t_sim)
-        q_at = np.column_stack([np.interp(t_twin[keep], t_sim, q_sim[:, k]) for k in range(len(names))])
-        rms[label] = np.degrees(np.sqrt(np.mean((q_at - q_twin[keep]) ** 2, axis=0)))
+        q_sim = _replay(cfg, t, cmd, q_twin[0])
+        moving = t >= 0.0
+        rms[label] = np.degrees(np.sqrt(np.mean((q_sim[moving] - q_twin[moving]) ** 2, axis=0)))
     print(f"{twin}: held-out prediction RMS per joint (deg): before {rms['before'].round(3).tolist()}, "
           f"after {rms['after'].round(3).tolist()}")
     assert np.all(rms["after"] < 0.2), rms
