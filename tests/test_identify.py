@@ -73,10 +73,10 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     twin_cfg = _with_params(DXL, tmp_path / "twin.toml", "twin-params.toml")
     host_cfg = _with_params(DXL, tmp_path / "host.toml", None)
     proc, port = start_emulator("--config", str(twin_cfg))
-    try:
-        assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id")]) == 0
+    try:  # the held-out run first, on the twin as its config starts it; then identify
         assert main(["run", HELD_OUT, "--config", str(host_cfg), "--port", port, "--out",
                      str(tmp_path / "held-out")]) == 0
+        assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id")]) == 0
     finally:
         stop(proc)
     out = capsys.readouterr().out

@@ -269,11 +269,14 @@ STARTS = ((1.0, 1.0), (4.0, 0.25), (0.25, 4.0))
 
 
 def fit(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *, stribeck: bool = False,
-        iterations: int = 25, h: float = FIT_STEP, starts=STARTS) -> list[FitResult]:
+        iterations: int = 25, h: float = FIT_STEP, starts=STARTS, latency_grid: bool = True) -> list[FitResult]:
     """Levenberg-Marquardt on the output error, one independent fit per joint
     (``problems``: (segments, known, initial guess) each) from each of ``starts``
     (Coulomb, viscous multipliers of the guess); the best end point per joint wins.
-    Every start of every joint is simulated in one batch."""
+    Every start of every joint is simulated in one batch. With ``latency_grid`` the guess's
+    latency is first replaced by the best of ``LATENCY_GRID``."""
+    if latency_grid:
+        problems = _best_latency_starts(problems, h)
     expanded = [(segs, known, replace(guess, coulomb=guess.coulomb * fc, viscous=max(guess.viscous, 1e-4) * fv))
                 for segs, known, guess in problems for fc, fv in starts]
     results = _fit(expanded, stribeck=stribeck, iterations=iterations, h=h)
@@ -286,6 +289,21 @@ def fit(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *, stribe
         winner.predicted_before = group[0].predicted_before
         best.append(winner)
     return best
+
+
+#: Latencies (s) tried before the fit: the cost has local minima a few control periods apart.
+LATENCY_GRID = (-0.002, 0.0, 0.003, 0.006, 0.010, 0.015, 0.025)
+
+
+def _best_latency_starts(problems, h: float):
+    """Each problem's guess with the latency of ``LATENCY_GRID`` that fits best as it is."""
+    joints = [_Joint(segs, known, h) for segs, known, _ in problems]
+    preds = predict(joints, [[replace(g, latency=lat) for lat in LATENCY_GRID] for _, _, g in problems])
+    out = []
+    for (segs, known, guess), joint, pred in zip(problems, joints, preds):
+        cost = np.sum(((pred - joint.meas) * joint.weights) ** 2, axis=1)
+        out.append((segs, known, replace(guess, latency=LATENCY_GRID[int(np.argmin(cost))])))
+    return out
 
 
 def _fit(problems, *, stribeck: bool, iterations: int, h: float) -> list[FitResult]:
@@ -364,7 +382,7 @@ def identify(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *,
     if not try_stribeck:
         return m1
     m2 = fit([(segs, known, r.params) for (segs, known, _), r in zip(problems, m1)], stribeck=True,
-             starts=((1.0, 1.0),))
+             starts=((1.0, 1.0),), latency_grid=False)
     best = []
     for a, b in zip(m1, m2):
         if b.rms_after < (1.0 - STRIBECK_GAIN) * a.rms_after:
