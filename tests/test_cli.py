@@ -91,7 +91,8 @@ def test_view_without_a_display_says_so(capsys, monkeypatch):
 
 def test_every_command_has_help(capsys):
     commands = build_parser()._subparsers._group_actions[0].choices
-    assert {"demo", "move", "run", "plot", "view", "emulate", "scan", "reboot", "replay"} <= set(commands)
+    assert {"demo", "move", "run", "plot", "view", "emulate", "scan", "reboot", "replay", "identify",
+            "characterize"} <= set(commands)
     for name in commands:
         with pytest.raises(SystemExit) as exit_info:
             main([name, "--help"])

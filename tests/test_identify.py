@@ -8,6 +8,7 @@ twin within 0.2° RMS per joint (the defaults' prediction error is printed as th
 """
 
 import math
+import time
 import tomllib
 from pathlib import Path
 
@@ -53,6 +54,19 @@ def _with_params(source: Path, target: Path, params_file: str | None, extra: str
     return target
 
 
+def _wait_for_servos(port: str, capsys, timeout: float = 30.0) -> None:
+    """Until both emulated servos answer a scan (a busy machine can start the twin late)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        code = main(["scan", "--port", port, "--baud", "1000000"])
+        out = capsys.readouterr().out
+        found = code == 0 and all(f"{i:>3}  XL330-M288" in out for i in (1, 2))
+        if found or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert found, "the emulated servos never answered a scan"
+
+
 def _replay(cfg_path: Path, t, cmd, start) -> np.ndarray:
     """The simulator under the twin run's own commands at their tick times (a real-time run
     on a busy machine may have skipped ticks): the positions it reads at those ticks."""
@@ -73,7 +87,8 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     twin_cfg = _with_params(DXL, tmp_path / "twin.toml", "twin-params.toml")
     host_cfg = _with_params(DXL, tmp_path / "host.toml", None)
     proc, port = start_emulator("--config", str(twin_cfg))
-    try:  # the held-out run first, on the twin as its config starts it; then identify
+    try:
+        _wait_for_servos(port, capsys)  # the held-out run first, on the twin as its config starts it; then identify
         assert main(["run", HELD_OUT, "--config", str(host_cfg), "--port", port, "--out",
                      str(tmp_path / "held-out")]) == 0
         assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id")]) == 0
