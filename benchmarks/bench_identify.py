@@ -72,19 +72,36 @@ def identify_rows() -> list[str]:
     exe = [sys.executable, "-m", "quatgimbal.cli"]
     with tempfile.TemporaryDirectory() as tmp:
         host = Path(tmp) / "host.toml"
+        # a busy shared machine: no bus watchdog, a longer latency timer, more retries
         host.write_text((ROOT / "configs/dxl-3axis-xm430.toml").read_text()
-                        .replace('"../sim/', f'"{ROOT}/sim/').replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 0"))
-        emu = subprocess.Popen(exe + ["emulate", "--config", str(host)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                        .replace('"../sim/', f'"{ROOT}/sim/').replace("bus_watchdog_ms = 100", "bus_watchdog_ms = 0")
+                        .replace("latency_timer_ms = 1 ", "latency_timer_ms = 10 ").replace("retries = 3", "retries = 10"))
+        log = open(Path(tmp) / "emulate.log", "w+")  # a file, not a pipe nobody drains
+        emu = subprocess.Popen(exe + ["emulate", "--config", str(host)], cwd=ROOT, env=env, stdout=log,
                                stderr=subprocess.STDOUT, text=True)
         try:
-            port = emu.stdout.readline().split(":", 1)[1].strip()
+            for _ in range(120):
+                text = (Path(tmp) / "emulate.log").read_text()
+                if "port:" in text:
+                    break
+                time.sleep(0.25)
+            port = text.split("port:", 1)[1].split()[0]
+            for _ in range(60):  # until the three servos answer
+                scan = subprocess.run(exe + ["scan", "--port", port, "--baud", "1000000"], cwd=ROOT, env=env,
+                                      capture_output=True, text=True)
+                if scan.returncode == 0 and scan.stdout.count("XM430-W350") >= 3:
+                    break
+                time.sleep(0.5)
             start = time.perf_counter()
             done = subprocess.run(exe + ["identify", "--config", str(host), "--port", port, "--out", f"{tmp}/id"],
-                                  cwd=ROOT, env=env, capture_output=True, text=True, check=True)
+                                  cwd=ROOT, env=env, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise SystemExit(f"identify failed: {done.stderr.strip()}")
             wall = time.perf_counter() - start
         finally:
             emu.terminate()
             emu.wait(10)
+            log.close()
         got = tomllib.loads((Path(tmp) / "id/servo-params.toml").read_text())
     cfg = config.load(ROOT / "configs/dxl-3axis-xm430.toml")
     summary = [line.strip() for line in done.stdout.splitlines() if line.startswith("identify:")]
@@ -104,7 +121,10 @@ def main() -> None:
     lines = [f"Machine: {machine()}.", "", "### Demo tracking on the grounded servo models (200 Hz, lead 1 tick)", ""]
     lines += demo_rows()
     lines += ["", "### identify on the emulator", ""]
-    lines += identify_rows()
+    try:
+        lines += identify_rows()
+    except SystemExit as exc:  # reported, not hidden: the figure is then missing here
+        lines += [f"Not measured in this run: {exc}"]
     write_section("identify", "\n".join(lines))
 
 
