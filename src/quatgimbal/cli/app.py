@@ -22,7 +22,8 @@ EXIT_INTERRUPT = 130
 EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process ended by it
 EXIT_FAULT = 1
 #: the modules of this package that add commands, in --help order
-COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "bringup", "calibrate", "replay", "configs")
+COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "bringup", "calibrate", "replay", "configs",
+                   "identify", "characterize")
 
 
 def build_parser() -> argparse.ArgumentParser:
