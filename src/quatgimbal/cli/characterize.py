@@ -93,17 +93,15 @@ def _base_sine(freq: float):
 def characterize_stabilization(cfg, out: Path, rate_hz: float) -> list[dict]:
     """Rejection of base pitch sines (simulation only): stabilized vs held joints."""
     from ..control.stabilize import attenuation_db, run_base
-    from ..kinematics import Chain
     from ..sim.backend import SimGimbal
 
-    chain = Chain.from_config(cfg)
     rows = []
     for freq in BASE_FREQS:
         runs = {}
         for label, hold in (("stabilized", False), ("held", True)):
             with SimGimbal(cfg) as g:
-                runs[label] = run_base(g, chain, _base_sine(freq), rate_hz, stabilize="lock", hold=hold,
-                                       config=cfg, out=out / f"base-{freq:g}hz-{label}")
+                runs[label] = run_base(g, cfg, _base_sine(freq), rate_hz, stabilize="lock", hold=hold,
+                                       out=out / f"base-{freq:g}hz-{label}")
         rows.append({"freq_hz": freq, "base_deg": BASE_DEG, "rms_stabilized_deg": runs["stabilized"].rms_deg,
                      "rms_held_deg": runs["held"].rms_deg,
                      "attenuation_db": attenuation_db(runs["stabilized"].rms_deg, runs["held"].rms_deg)})
