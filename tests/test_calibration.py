@@ -33,7 +33,7 @@ TRUE_DIRECTIONS = {"yaw": 1, "roll": 1, "pitch": -1}
 IMBALANCE = "[20, 0, -40]"
 
 
-def write_config(path: Path, zeros=None, directions=None, imbalance=None, p_gain=None) -> Path:
+def write_config(path: Path, zeros=None, directions=None, imbalance=None, kp_divisor=None) -> Path:
     """The shipped XM430 config with the given mounting, an absolute twin_model, and a
     latency timer and bus watchdog that tolerate a loaded 2-core machine (the emulator is
     another process, and may wait tens of ms for a core)."""
@@ -43,8 +43,8 @@ def write_config(path: Path, zeros=None, directions=None, imbalance=None, p_gain
     assert "latency_timer_ms = 50" in text and "bus_watchdog_ms = 2000" in text
     if imbalance:
         text = text.replace("mass_kg = 0.35", f"mass_kg = 0.35\nimbalance_mm = {imbalance}")
-    if p_gain:
-        text = text.replace("p_gain = 4000", f"p_gain = {p_gain}")
+    if kp_divisor:  # the servo's firmware turns the P gain into less torque than the model says
+        text = text.replace("[joints.servo]\n", f"[joints.servo]\nkp_divisor = {kp_divisor}\n")
     head, *joints = text.split("[[joints]]")
     for i, name in enumerate(JOINTS):
         if zeros:
@@ -58,12 +58,12 @@ def write_config(path: Path, zeros=None, directions=None, imbalance=None, p_gain
 
 @pytest.fixture
 def twin(tmp_path):
-    """``twin(zeros, directions, imbalance, p_gain)`` -> the emulated gimbal mounted that way
-    (``p_gain``: what its servos really do, whatever the host writes)."""
+    """``twin(zeros, directions, imbalance, kp_divisor)`` -> the emulated gimbal mounted that way
+    (``kp_divisor``: how its servos really scale the P gain the host writes; 128 by the e-manual)."""
     started = []
 
-    def make(zeros=TRUE_ZEROS, directions=TRUE_DIRECTIONS, imbalance=None, p_gain=None):
-        true_config = write_config(tmp_path / "truth" / "gimbal.toml", zeros, directions, imbalance, p_gain)
+    def make(zeros=TRUE_ZEROS, directions=TRUE_DIRECTIONS, imbalance=None, kp_divisor=None):
+        true_config = write_config(tmp_path / "truth" / "gimbal.toml", zeros, directions, imbalance, kp_divisor)
         emulator = EmulatorProcess.twin(true_config)
         started.append(emulator)
         return emulator
@@ -239,6 +239,11 @@ def test_check_passes_a_well_calibrated_gimbal(tmp_path, twin, capsys):
     assert "yaw: ok (but no gravity load on this axis" in out
 
 
+#: check reads a zero error from the gravity load at home, which Coulomb friction (the
+#: published fits, a few hundredths of a N·m) blurs by a couple of degrees either way
+ZERO_ERROR_READINGS = tuple(f"{s}{d}" for s in "+-" for d in range(7, 14))
+
+
 def test_check_flags_a_reversed_direction_and_a_10_degree_zero_error(tmp_path, twin, capsys):
     emulator = twin(imbalance=IMBALANCE)
     wrong_zeros = {**TRUE_ZEROS, "roll": TRUE_ZEROS["roll"] + 114}  # 10.0 deg off
@@ -250,12 +255,13 @@ def test_check_flags_a_reversed_direction_and_a_10_degree_zero_error(tmp_path, t
     assert "pitch: direction looks flipped" in out
     assert "yaw: weak supply: 10.4 V, the servo is rated for 12.0 V" in out
     roll = [line for line in out.splitlines() if line.strip().startswith("roll: zero looks off by about")]
-    assert roll and re.search(r"about ([-+]\d+) deg", roll[0]).group(1) in ("+10", "-10", "+9", "-9", "+11", "-11")
+    assert roll and re.search(r"about ([-+]\d+) deg", roll[0]).group(1) in ZERO_ERROR_READINGS
     assert "check: problems on yaw, roll, pitch" in out
 
 
 def test_check_flags_a_servo_much_softer_than_its_config(tmp_path, twin, capsys):
-    emulator = twin(imbalance=IMBALANCE, p_gain=300)  # the config says 4000
+    # P 4000 as the config writes it acts like P 300 of the model: 128 * 4000 / 300
+    emulator = twin(imbalance=IMBALANCE, kp_divisor=1707.0)
     host = write_config(tmp_path / "host" / "gimbal.toml", TRUE_ZEROS, TRUE_DIRECTIONS, IMBALANCE)
     assert main(["check", "--config", str(host), "--port", emulator.port_path]) == 1
     out = capsys.readouterr().out

@@ -152,7 +152,11 @@ def test_a_model_is_a_shipped_name_or_a_path_relative_to_the_config(tmp_path):
                       source=ROOT / "configs/sim-3axis.toml")
     assert config.load(relative).backend.model == scene.resolve()
     unknown = edited(tmp_path, 'model = "gimbal3_xm430"', 'model = "gimbal9"', source=ROOT / "configs/sim-3axis.toml")
-    assert_config_error(unknown, "backend.model", r"no shipped model 'gimbal9' \(shipped: gimbal3_xm430, pan_tilt_xl430\)")
+    from quatgimbal import shipped
+
+    listed = re.escape(", ".join(shipped.models()))
+    assert {"gimbal3_xm430", "pan_tilt_xl430", "pan_tilt_xl330"} <= set(shipped.models())
+    assert_config_error(unknown, "backend.model", rf"no shipped model 'gimbal9' \(shipped: {listed}\)")
 
 
 def test_pan_tilt_forward_axis_along_the_tilt_axis(tmp_path):

@@ -18,6 +18,8 @@ SOURCE = ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "src", "conf
 
 
 def run(*command, cwd, env=None, timeout=600) -> subprocess.CompletedProcess:
+    # the installed wheel must be what runs: no PYTHONPATH from the caller's shell
+    env = {k: v for k, v in (os.environ if env is None else env).items() if k != "PYTHONPATH"}
     done = subprocess.run([str(c) for c in command], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=timeout)
     assert done.returncode == 0, f"{command}: {done.stdout}\n{done.stderr}"

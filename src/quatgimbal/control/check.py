@@ -226,27 +226,44 @@ def _figures(response: Response, plan: CheckPlan, mine: list[int], k: int):
 
 
 def _findings(lag, overshoot, steady, at_home, slope, threshold, voltage, nominal) -> list[str]:
-    (lag_m, lag_p), (over_m, over_p), (steady_m, steady_p) = lag, overshoot, steady
-    (home_m, home_p), (slope_m, slope_p) = at_home, slope
+    """What looks wrong with one joint: the supply, then how it responds (lag, overshoot,
+    steady error), then its load at home (direction, zero). The load is judged only when the
+    joint responds as the simulator predicts: a servo weaker or slower than its model holds
+    at another deflection, so its load at home says nothing about its mounting."""
     findings = []
     if voltage is not None and nominal and voltage < LOW_VOLTAGE_FRACTION * nominal:
         findings.append(f"weak supply: {voltage:.1f} V, the servo is rated for {nominal:.1f} V: check the power "
                         f"supply, its current rating and the cable")
+    response = _response_findings(lag, overshoot, steady)
+    if not response:
+        findings += _load_findings(at_home, slope, threshold)
+    return findings + response
+
+
+def _load_findings(at_home, slope, threshold) -> list[str]:
+    (home_m, home_p), (slope_m, slope_p) = at_home, slope
     flipped = abs(home_p) > threshold and home_m * home_p < 0 and abs(home_m + home_p) < abs(home_m - home_p) / 2
     if flipped:
-        findings.append(f"direction looks flipped: the load at home is {home_m:+.3f} N·m, the simulator predicts "
-                        f"{home_p:+.3f} N·m (gravity pulls the other way): check direction (run "
-                        f"`quatgimbal calibrate` again)")
-    elif abs(slope_p) * AMPLITUDE > threshold and abs(home_m - home_p) > threshold:
+        return [f"direction looks flipped: the load at home is {home_m:+.3f} N·m, the simulator predicts "
+                f"{home_p:+.3f} N·m (gravity pulls the other way): check direction (run "
+                f"`quatgimbal calibrate` again)"]
+    if abs(slope_p) * AMPLITUDE > threshold and abs(home_m - home_p) > threshold:
         offset = (home_m - home_p) / slope_p
         if abs(offset) > ZERO_TOLERANCE:
-            findings.append(f"zero looks off by about {math.degrees(offset):+.0f} deg (the load at home is "
-                            f"{home_m:+.3f} N·m, the simulator predicts {home_p:+.3f} N·m): check the home pose "
-                            f"and run `quatgimbal calibrate` again")
-    elif abs(home_p) <= threshold and abs(slope_p) * AMPLITUDE <= threshold:
+            return [f"zero looks off by about {math.degrees(offset):+.0f} deg (the load at home is "
+                    f"{home_m:+.3f} N·m, the simulator predicts {home_p:+.3f} N·m): check the home pose "
+                    f"and run `quatgimbal calibrate` again"]
+        return []
+    if abs(home_p) <= threshold and abs(slope_p) * AMPLITUDE <= threshold:
         if abs(home_m) > threshold or abs(slope_m) * AMPLITUDE > threshold:
-            findings.append(f"a load the simulator does not predict ({home_m:+.3f} N·m at home): check the "
-                            f"payload's mass and imbalance in the config, and for friction or a cable pulling")
+            return [f"a load the simulator does not predict ({home_m:+.3f} N·m at home): check the "
+                    f"payload's mass and imbalance in the config, and for friction or a cable pulling"]
+    return []
+
+
+def _response_findings(lag, overshoot, steady) -> list[str]:
+    (lag_m, lag_p), (over_m, over_p), (steady_m, steady_p) = lag, overshoot, steady
+    findings = []
     if lag_m - lag_p > max(LAG_MARGIN_S, lag_p):
         findings.append(f"responds late: lag {lag_m * 1000:.0f} ms, the simulator predicts {lag_p * 1000:.0f} ms: "
                         f"check the gains written to the servo (p_gain, profile) against the config, friction "
