@@ -23,7 +23,7 @@ EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process ended by it
 EXIT_FAULT = 1
 #: the modules of this package that add commands, in --help order
 COMMAND_MODULES = ("demo", "motion", "control", "plot", "servos", "bringup", "calibrate", "replay", "configs",
-                   "mavlink")
+                   "identify", "characterize", "mavlink")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,6 +18,7 @@ orientation, gyro and accelerometer.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -106,6 +107,8 @@ class SimGimbal(Gimbal):
         self._drive = [(s, float(j.direction), j.zero_offset_ticks * RAD_PER_TICK, j.actuator_id)
                        for s, j in zip(self._servos, joints)]
         self._integrating = any(s.integrating for s in self._servos)
+        # joints with a Stribeck term: their frictionloss follows the velocity every step
+        self._stribeck = [j for j in joints if j.stribeck > 0.0]
         # the vehicle hinges: target angles and rates since _base_t
         self._base = self._gm.base_joints
         self._base_angles = np.zeros(3)
@@ -233,6 +236,27 @@ class SimGimbal(Gimbal):
         if settings is not None and settings != servo.settings:
             servo.set_settings(settings)
         servo.set_goal(int(goal_ticks), self._steps * self._dt)
+        self._refresh_schedule()
+
+    def set_servo_settings(self, index: int, settings) -> None:
+        """New control-table gains (``ServoSettings``) for one servo, as written to its
+        registers: the firmware model and the joint's ``position`` actuator (kp, kv, force
+        range) change at once. A P of 0 with feedforward or I cannot be simulated (see
+        ``sim.model``) and raises ValueError."""
+        from ..servo import servo_gains
+
+        self._check_open()
+        servo, j = self._servos[index], self._gm.joints[index]
+        gains = servo_gains(j.spec, settings)
+        if gains.kp <= 0.0 and (settings.feedforward_1st_gain or settings.feedforward_2nd_gain or settings.i_gain):
+            raise ValueError(f"{j.name}: P gain 0 with feedforward or I gains cannot be simulated")
+        servo.set_settings(settings)
+        j = dataclasses.replace(j, settings=settings, gains=gains)
+        self._gm.joints = self._gm.joints[:index] + (j,) + self._gm.joints[index + 1:]
+        m = self._m
+        m.actuator_forcerange[j.actuator_id] = (-gains.torque_limit, gains.torque_limit)
+        self._set_joint_torque(index, self._joint_torque[index])
+        self._integrating = any(s.integrating for s in self._servos)
         self._refresh_schedule()
 
     def servo_present(self, index: int) -> tuple[float, float, float]:
@@ -435,7 +459,7 @@ class SimGimbal(Gimbal):
             arrival = servo.next_goal_time()
             if arrival < next_goal:
                 next_goal = arrival
-        if self._integrating or self._base_moving:
+        if self._integrating or self._base_moving or self._stribeck:
             busy = math.inf
         self._busy_until = busy
         self._next_goal = next_goal
@@ -448,8 +472,10 @@ class SimGimbal(Gimbal):
         while self._steps < end:
             s = self._steps
             t = s * dt
-            if t >= self._busy_until and self._next_goal > t:
-                quiet = min(end, self._step_at(self._next_goal)) - s
+            goal_step = self._step_at(self._next_goal)
+            # compare step indices: a goal due within rounding of this step is not "later"
+            if t >= self._busy_until and goal_step > s:
+                quiet = min(end, goal_step) - s
                 self._write_servo_targets(t)  # the rest position: profiles have ended
                 step2(m, d)  # completes the step whose step1 ran last
                 if quiet > 1:
@@ -460,6 +486,7 @@ class SimGimbal(Gimbal):
             busy = min(end, max(s + 1, self._step_at(self._busy_until)))
             write_base = self._base_moving
             integrate = self._integrating
+            stribeck = self._stribeck
             ctrl, drive = self._ctrl, self._drive
             for k in range(s, busy):
                 tk = k * dt
@@ -469,11 +496,19 @@ class SimGimbal(Gimbal):
                     ctrl[aid] = sign * (servo.drive_target(tk) - zero)
                 if write_base:
                     self._write_base_targets(tk)
+                if stribeck:
+                    self._write_stribeck_friction()
                 step2(m, d)
                 step1(m, d)
             self._steps = busy
             if self._next_goal <= busy * dt:  # a delayed goal arrived: new profile ends
                 self._refresh_schedule()
+
+    def _write_stribeck_friction(self) -> None:
+        """dof_frictionloss := Coulomb + Stribeck at the present velocity (M2)."""
+        m, qvel = self._m, self._qvel
+        for j in self._stribeck:
+            m.dof_frictionloss[j.dof_adr] = j.friction_at(float(qvel[j.dof_adr]))
 
     def _hold_here(self) -> None:
         """Every servo's goal := its present position (what "hold" means on exit)."""
