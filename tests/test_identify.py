@@ -91,7 +91,10 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
         _wait_for_servos(port, capsys)  # the held-out run first, on the twin as its config starts it; then identify
         assert main(["run", HELD_OUT, "--config", str(host_cfg), "--port", port, "--out",
                      str(tmp_path / "held-out")]) == 0
-        assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id")]) == 0
+        # the twins' friction is M1 (no Stribeck term): fit that model, as a user who knows it would;
+        # "auto" can take a Stribeck term for the emulator's timing jitter and split Coulomb with it
+        assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id"),
+                     "--friction-model", "M1"]) == 0
     finally:
         stop(proc)
     out = capsys.readouterr().out

@@ -63,9 +63,11 @@ def load_inertias(cfg) -> np.ndarray | None:
     return rigid_inertia(load_model(cfg), home_angles(cfg))
 
 
-def fit_records(cfg, records, loads) -> tuple[dict, list]:
+def fit_records(cfg, records, loads, friction_model: str = "auto") -> tuple[dict, list]:
     """Fit every recorded joint of a run with ``cfg`` (the identification settings, see
-    ``control.experiments.identification_config``): ({joint: params table}, [FitResult])."""
+    ``control.experiments.identification_config``): ({joint: params table}, [FitResult]).
+    ``friction_model``: "M1" (Coulomb + viscous), or "auto" (M2's Stribeck term kept per
+    joint where it lowers the residual clearly)."""
     from ..servo import RAD_PER_TICK
     from ..servo.identify import PlantParams, identify, known_servo, params_table, split_segments
 
@@ -76,7 +78,7 @@ def fit_records(cfg, records, loads) -> tuple[dict, list]:
         guess = PlantParams(inertia=servo.armature_kgm2 + loads[rec.index], viscous=servo.friction_viscous_nms,
                             coulomb=servo.friction_coulomb_nm, p_scale=1.0, latency=0.005)
         problems.append((split_segments(rec.t_meas, goals, rec.meas, t_cmd=rec.t_cmd), known_servo(servo), guess))
-    results = identify(problems)
+    results = identify(problems, try_stribeck=friction_model == "auto")
     tables = {}
     for rec, result in zip(records, results):
         servo = cfg.joints[rec.index].servo
@@ -149,7 +151,7 @@ def identify_command(args) -> int:
             for bar in bars:
                 bar.close()
     measured = time.perf_counter() - start
-    tables, results = fit_records(run_cfg, records, loads)
+    tables, results = fit_records(run_cfg, records, loads, args.friction_model)
     header = (f"quatgimbal identify of {cfg.path.name} ({cfg.name}); SI units. Include it in a config with\n"
               f'[joints.servo] params = "{PARAMS_FILE}" (path relative to the config), or copy the keys.')
     (out / PARAMS_FILE).write_text(params_toml(tables, header))
@@ -173,6 +175,9 @@ def register(sub) -> None:
     add_config(p)
     p.add_argument("--port", help="serial port, overriding the config's (Dynamixel configs)")
     p.add_argument("--joints", nargs="+", metavar="JOINT", help="joints to identify (default: all)")
+    p.add_argument("--friction-model", choices=("auto", "M1"), default="auto",
+                   help="M1: Coulomb + viscous friction only; auto (default): add the Stribeck term (M2) per "
+                        "joint where it lowers the residual clearly")
     p.add_argument("--out", required=True, help="output folder (servo-params.toml, report.png, one record per joint)")
     p.set_defaults(func=identify_command)
 
