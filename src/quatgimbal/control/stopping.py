@@ -36,16 +36,20 @@ def apply_policy(gimbal, policy: str, faulted: Exception | None = None) -> list[
 
 
 class signals_as_exceptions:
-    """SIGTERM and SIGHUP raise :class:`Terminated` in the main thread while the loop runs
-    (Ctrl-C raises KeyboardInterrupt already). Elsewhere (another thread) nothing changes."""
+    """While the loop runs in the main thread, the first stop request ends it: Ctrl-C raises
+    KeyboardInterrupt, SIGTERM and SIGHUP raise :class:`Terminated`. From that moment every
+    further signal is only noted, so a second Ctrl-C arriving while the first one is handled
+    (before the torque policy's own deferral starts) cannot cut the stopping short. Elsewhere
+    (another thread) nothing changes."""
 
     SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
+    ALL = (signal.SIGINT,) + SIGNALS
 
     def __enter__(self):
         self.saved = {}
         if threading.current_thread() is threading.main_thread():
-            for sig in self.SIGNALS:
-                self.saved[sig] = signal.signal(sig, _raise_terminated)
+            for sig in self.ALL:
+                self.saved[sig] = signal.signal(sig, _first_stop_request)
         return self
 
     def __exit__(self, *exc):
@@ -54,8 +58,16 @@ class signals_as_exceptions:
         return False
 
 
-def _raise_terminated(signum, frame):
+def _first_stop_request(signum, frame):
+    for sig in signals_as_exceptions.ALL:
+        signal.signal(sig, _noted)
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminated(signal.Signals(signum).name)
+
+
+def _noted(signum, frame) -> None:
+    """A stop request after the first: the run is stopping already."""
 
 
 class signals_deferred:
@@ -65,7 +77,7 @@ class signals_deferred:
     def __enter__(self):
         self.saved = {}
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT,) + signals_as_exceptions.SIGNALS:
+            for sig in signals_as_exceptions.ALL:
                 self.saved[sig] = signal.signal(sig, lambda *_: None)
         return self
 
