@@ -234,7 +234,7 @@ class Controller:
         traceback_path = None
         wall_start = time.perf_counter()
         fault = None
-        with signals_as_exceptions():
+        with signals_as_exceptions() as stop_requests:
             try:
                 state = gimbal.read()
                 self.filter.reset(np.asarray(state.positions, float))
@@ -254,6 +254,7 @@ class Controller:
                 while True:
                     tick_time = start + i * self.dt
                     gimbal.wait_until(tick_time)
+                    stop_requests.check()
                     late = gimbal.now() - tick_time
                     if late > MISSED_FRACTION * self.dt:
                         missed += 1

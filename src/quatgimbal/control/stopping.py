@@ -36,38 +36,38 @@ def apply_policy(gimbal, policy: str, faulted: Exception | None = None) -> list[
 
 
 class signals_as_exceptions:
-    """While the loop runs in the main thread, the first stop request ends it: Ctrl-C raises
-    KeyboardInterrupt, SIGTERM and SIGHUP raise :class:`Terminated`. From that moment every
-    further signal is only noted, so a second Ctrl-C arriving while the first one is handled
-    (before the torque policy's own deferral starts) cannot cut the stopping short. Elsewhere
-    (another thread) nothing changes."""
+    """While the loop runs in the main thread, the first stop request ends it at the next
+    tick boundary: Ctrl-C as KeyboardInterrupt, SIGTERM and SIGHUP as :class:`Terminated`,
+    raised by :meth:`check` (the loop calls it once a tick, so a tick is never cut in half:
+    its command and its row are whole). Every further signal is only noted, so a second
+    Ctrl-C cannot cut the stopping short. Elsewhere (another thread) nothing changes."""
 
     SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
     ALL = (signal.SIGINT,) + SIGNALS
 
     def __enter__(self):
         self.saved = {}
+        self.requested = None
         if threading.current_thread() is threading.main_thread():
             for sig in self.ALL:
-                self.saved[sig] = signal.signal(sig, _first_stop_request)
+                self.saved[sig] = signal.signal(sig, self._note)
         return self
+
+    def _note(self, signum, frame) -> None:
+        if self.requested is None:
+            self.requested = signum
+
+    def check(self) -> None:
+        """Raise the first stop request, if one came."""
+        if self.requested is not None:
+            if self.requested == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise Terminated(signal.Signals(self.requested).name)
 
     def __exit__(self, *exc):
         for sig, handler in self.saved.items():
             signal.signal(sig, handler)
         return False
-
-
-def _first_stop_request(signum, frame):
-    for sig in signals_as_exceptions.ALL:
-        signal.signal(sig, _noted)
-    if signum == signal.SIGINT:
-        raise KeyboardInterrupt
-    raise Terminated(signal.Signals(signum).name)
-
-
-def _noted(signum, frame) -> None:
-    """A stop request after the first: the run is stopping already."""
 
 
 class signals_deferred:
