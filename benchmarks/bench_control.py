@@ -46,8 +46,15 @@ def sines():
     return ScriptedBaseMotion([Waveform(axis, "sine", math.radians(a), (f, f)) for axis, a, f in SINES])
 
 
+def fresh(folder: Path) -> Path:
+    """A record folder no earlier run has used (a record folder holds one run)."""
+    fresh.count = getattr(fresh, "count", 0) + 1
+    return folder.with_name(f"{folder.name}-{fresh.count}")
+
+
 def follow_run(cfg, out, motion, stages=None) -> float:
     """Wall time (s) of SECONDS of follow mode at RATE."""
+    out = None if out is None else fresh(out)
     from quatgimbal.control.controller import Controller
     from quatgimbal.control.modes import FollowMode
     from quatgimbal.sim.backend import SimGimbal
@@ -68,6 +75,7 @@ def playback_run(cfg, joint_traj, chain, out) -> tuple[float, float]:
     from quatgimbal.control.loop import run
     from quatgimbal.sim.backend import SimGimbal
 
+    out = fresh(out)
     with SimGimbal(cfg) as gimbal:
         t0, c0 = time.perf_counter(), time.process_time()
         result = run(joint_traj, gimbal, chain, RATE, out=out, config=cfg)
