@@ -157,6 +157,7 @@ def bench_simulator() -> str:
                      statistics.median(w for w, _, _ in playback), statistics.median(c for _, c, _ in playback)))
         stages = Stages()
         timed_wall, _ = follow_run(cfg, tmp / "s", sines(), stages)
+        physics_us, physics_record_us = floor_per_tick(cfg, tmp / "floor")
     ticks = int(SECONDS * RATE) + 1
     lines = [f"Machine: {machine()}, load average {load:.1f} at the start (a shared machine: the wall-clock "
              f"figures fall with the load; the CPU time of the process is what the loop itself costs). "
@@ -176,11 +177,58 @@ def bench_simulator() -> str:
     rest = timed_wall - timed_total
     lines.append(f"| the rest (loop, commands, the tick's data, orientations for the record) | "
                  f"{rest / ticks * 1e6:.1f} | {100 * rest / timed_wall:.0f} % |")
+    budget = 1e6 / (RATE * 60.0)
+    lines += ["", f"The floor under any controller in this process (best of 5 runs of {SECONDS:.0f} s; the goal, "
+                  f"60x real time at {RATE:.0f} Hz, is {budget:.1f} µs per tick):", "",
+              "| what the tick does | µs per tick | real time × at most |", "|---|---:|---:|",
+              f"| MuJoCo physics alone (2 steps per tick, one call) | {physics_us:.1f} | {1e6 / (RATE * physics_us):.0f}× |",
+              f"| physics + the record's write of one full row (format + flush) | {physics_record_us:.1f} | "
+              f"{1e6 / (RATE * physics_record_us):.0f}× |",
+              f"| left for read, base IMU, mode, IK, setpoint filter and command at 60× | "
+              f"{budget - physics_record_us:.1f} | |"]
     _, sim_s, wall, cpu = rows[0]
     met = "met" if sim_s / wall >= 60 else "not met"
     lines += ["", f"Goal: follow mode at 500 Hz with the record >= 60x real time: {met} here ({sim_s / wall:.1f}x wall, "
                   f"{sim_s / cpu:.1f}x of the process's CPU time, at load {load:.1f})."]
     return "\n".join(lines)
+
+
+def floor_per_tick(cfg, folder: Path) -> tuple[float, float]:
+    """µs per tick that no controller can go below, best of 5 runs of SECONDS at RATE:
+    MuJoCo's physics alone (the SimGimbal's own model and data, 2 steps per tick in one
+    call, nothing else), and that plus the record's own ``write`` of a full row (one
+    CSV line formatted and flushed)."""
+    import mujoco
+
+    from quatgimbal.control.record import RunRecord
+    from quatgimbal.sim.backend import SimGimbal
+
+    ticks = int(SECONDS * RATE)
+    q, cmd = (0.0, 0.0, 0.0, 1.0), [0.1, 0.2, 0.3]
+    with SimGimbal(cfg) as gimbal:
+        m, d = gimbal.model, gimbal.data
+        steps = int(round(1.0 / (RATE * m.opt.timestep)))
+
+        def physics():
+            for _ in range(ticks):
+                mujoco.mj_step(m, d, steps)
+
+        def physics_and_record():
+            record = RunRecord(fresh(folder), tuple(cfg.joint_names), with_truth=True)
+            for k in range(ticks):
+                mujoco.mj_step(m, d, steps)
+                record.write(k / RATE, q, cmd, cmd, q, 0.01, q, base_q=q, mode="follow")
+            record.close({})
+
+        best = []
+        for fn in (physics, physics_and_record):
+            walls = []
+            for _ in range(5):
+                t0 = time.perf_counter()
+                fn()
+                walls.append(time.perf_counter() - t0)
+            best.append(min(walls) / ticks * 1e6)
+    return best[0], best[1]
 
 
 def bench_bus() -> str:
