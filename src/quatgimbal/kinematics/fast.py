@@ -51,10 +51,18 @@ class FastPaths:
         return np.array(best)
 
     def _fast_inverse(self, q, near, max_jump):
-        """One quaternion in plain floats; None hands over to the batch path (lock, limits)."""
-        if type(q) is not np.ndarray or q.shape != (4,) or q.dtype is not _F64:
+        """One quaternion (a float64 array (4,), or a tuple or list of 4 floats, as the
+        control loop's plain-Python math makes them); None hands over to the batch path
+        (lock, limits, anything else)."""
+        kind = type(q)
+        if kind is np.ndarray:
+            if q.shape != (4,) or q.dtype is not _F64:
+                return None
+            x, y, z, w = q.tolist()
+        elif (kind is tuple or kind is list) and len(q) == 4 and all(type(v) is float for v in q):
+            x, y, z, w = q
+        else:
             return None
-        x, y, z, w = q.tolist()
         if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):
             return None
         near_v = self._fast_near(near)
