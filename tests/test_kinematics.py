@@ -155,7 +155,7 @@ def test_inverse_round_trip_on_shipped_chains(shipped, name, rng):
     assert_same_orientation(chain.forward(angles), q)
     assert np.all((angles >= chain.limits[:, 0]) & (angles <= chain.limits[:, 1]))
     for k in range(5):  # the single-call fast path gives the batch answer, for an array, a tuple or a list
-        for single in (q[k], tuple(q[k].tolist()), q[k].tolist()):
+        for single in (q[k], tuple(q[k].tolist()), q[k].tolist(), tuple(q[k])):  # the last: numpy scalars
             np.testing.assert_allclose(chain.inverse(single), angles[k], atol=1e-12)
             got, report = chain.inverse(single, near=angles[k], policy="clamp", max_jump=0.1)
             np.testing.assert_allclose(got, angles[k], atol=1e-12)
@@ -169,6 +169,7 @@ def test_a_single_orientation_as_a_tuple_takes_the_fast_path(shipped):
     q = tuple(chain.forward(np.array([0.3, 0.1, -0.2])).tolist())
     assert chain._fast_inverse(q, None, None) is not None
     assert chain._fast_inverse(list(q), None, None) is not None
+    assert chain._fast_inverse(tuple(np.array(q)), None, None) is not None  # numpy float64 items
     assert chain._fast_inverse((1, 0, 0, 0), None, None) is None  # not floats: the batch path validates
 
 

@@ -51,16 +51,16 @@ class FastPaths:
         return np.array(best)
 
     def _fast_inverse(self, q, near, max_jump):
-        """One quaternion (a float64 array (4,), or a tuple or list of 4 floats, as the
-        control loop's plain-Python math makes them); None hands over to the batch path
+        """One quaternion (a float64 array (4,), or a tuple or list of 4 floats or numpy
+        float64 scalars, as the control loop's plain-Python math makes them); None hands over to the batch path
         (lock, limits, anything else)."""
         kind = type(q)
         if kind is np.ndarray:
             if q.shape != (4,) or q.dtype is not _F64:
                 return None
             x, y, z, w = q.tolist()
-        elif (kind is tuple or kind is list) and len(q) == 4 and all(type(v) is float for v in q):
-            x, y, z, w = q
+        elif (kind is tuple or kind is list) and len(q) == 4 and all(isinstance(v, float) for v in q):
+            x, y, z, w = (float(v) for v in q)  # numpy float64 scalars too (a product with an array's items)
         else:
             return None
         if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):
