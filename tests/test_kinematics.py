@@ -421,6 +421,22 @@ def test_joint_rates_invert_angular_velocity_away_from_singularities(n, rng):
                                atol=1e-9 / 0.05 ** 2)
 
 
+@SETTINGS
+@given(rng=axis_sets)
+def test_two_axis_single_pose_rates_equal_the_batch_svd_answer(rng):
+    """One pose takes a plain-Python path (normal equations) where the damping cannot act;
+    it must give the batch (SVD) answer, near gimbal lock included (there it hands over)."""
+    chain = random_chain(rng, n=2)
+    angles = rng.uniform(-3, 3, (60, 2))
+    angles[:10, 1] = math.pi / 2 + rng.normal(scale=0.02, size=10)  # near lock for a pan-tilt's axes
+    omega = rng.normal(size=(60, 3))
+    for damping in (0.05, 0.2):
+        batch = chain.joint_rates(angles, omega, least_squares=True, damping=damping)
+        for k in range(len(angles)):
+            single = chain.joint_rates(angles[k], omega[k], least_squares=True, damping=damping)
+            np.testing.assert_allclose(single, batch[k], rtol=1e-9, atol=1e-9 * (1 + np.abs(batch[k]).max()))
+
+
 def test_pan_tilt_rates_follow_the_forward_axis_and_drop_the_twist():
     chain = Chain([[0, 0, 1], [0, 1, 0]])
     angles = np.array([0.3, -0.4])

@@ -102,6 +102,7 @@ class Chain(LimitPolicy, Rates, FastPaths):
         self._payload_is_identity = bool(np.allclose(self.payload_rotation, [0, 0, 0, 1], rtol=0, atol=1e-15))
         self._axes_py = [tuple(a) for a in self.axes.tolist()]
         self._payload_py = tuple(self.payload_rotation.tolist())
+        self._forward_axis_py = tuple(self.forward_axis.tolist())
         #: the forward axis in the last joint's frame (= in the base frame at zero angles)
         self._forward_base = Q.rotate(self.payload_rotation, self.forward_axis)
         self._lo, self._hi = self.limits[:, 0], self.limits[:, 1]

@@ -5,6 +5,7 @@ Angular velocities in the base frame (rad/s), joint rates in rad/s, angles in ra
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
@@ -65,6 +66,10 @@ class Rates:
         """
         angles = self._as_angles(angles)
         omega = self._as_batch(omega, 3, "omega")
+        if self.n == 2 and angles.ndim == 1 and omega.ndim == 1:  # the control loop's case: no numpy
+            rates = self._rates2_well_conditioned(angles.tolist(), omega.tolist(), damping * damping)
+            if rates is not None:
+                return rates
         jac = self.jacobian(angles)
         if self.n == 3 and angles.ndim == 1 and omega.ndim == 1:
             rates = _solve3_well_conditioned(jac, omega, max(singular_tol, 3.0 * damping if least_squares else 0.0))
@@ -85,6 +90,46 @@ class Rates:
             gain = np.where(s > 0.0, s / (s * s + lam2), 0.0)
         coords = np.einsum("...ij,...i->...j", u, omega) * gain
         return np.einsum("...ji,...j->...i", vt, coords)
+
+
+    def _rates2_well_conditioned(self, thetas: list, omega: list, min_eigenvalue: float):
+        """The 2-axis least-squares rates for one pose in plain Python, or None when the
+        projected Jacobian's smallest singular value² is below ``min_eigenvalue`` (then
+        the damping may act: the SVD path decides).
+
+        The columns ``p_i = c_i − d (d·c_i)`` (joint axes in the base frame with the
+        forward axis ``d`` projected out) give the normal equations ``G r = b`` with
+        ``G = [p_i·p_j]`` and ``b = [p_i·ω]`` (``p_i ⊥ d``, so the dropped twist does not
+        enter); ``G``'s smallest eigenvalue is the smallest singular value², so above
+        ``damping²`` this is exactly what the damped SVD formula gives.
+        """
+        (a1x, a1y, a1z), (a2x, a2y, a2z) = self._axes_py
+        h = 0.5 * thetas[0]
+        sh, w = math.sin(h), math.cos(h)
+        x, y, z = a1x * sh, a1y * sh, a1z * sh
+        tx, ty, tz = 2.0 * (y * a2z - z * a2y), 2.0 * (z * a2x - x * a2z), 2.0 * (x * a2y - y * a2x)
+        c2 = (a2x + w * tx + y * tz - z * ty, a2y + w * ty + z * tx - x * tz, a2z + w * tz + x * ty - y * tx)
+        qx, qy, qz, qw = self._forward_single(thetas)
+        fx, fy, fz = self._forward_axis_py
+        tx, ty, tz = 2.0 * (qy * fz - qz * fy), 2.0 * (qz * fx - qx * fz), 2.0 * (qx * fy - qy * fx)
+        d = (fx + qw * tx + qy * tz - qz * ty, fy + qw * ty + qz * tx - qx * tz, fz + qw * tz + qx * ty - qy * tx)
+        p1, p2 = (_minus_along((a1x, a1y, a1z), d), _minus_along(c2, d))
+        g11, g12, g22 = _dot(p1, p1), _dot(p1, p2), _dot(p2, p2)
+        if not 0.5 * (g11 + g22 - math.hypot(g11 - g22, 2.0 * g12)) >= min_eigenvalue:
+            return None
+        b1, b2 = _dot(p1, omega), _dot(p2, omega)
+        det = g11 * g22 - g12 * g12
+        return np.array(((g22 * b1 - g12 * b2) / det, (g11 * b2 - g12 * b1) / det))
+
+
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _minus_along(c, d) -> tuple:
+    """``c`` without its component along the unit vector ``d``."""
+    k = _dot(c, d)
+    return (c[0] - k * d[0], c[1] - k * d[1], c[2] - k * d[2])
 
 
 def _solve3_well_conditioned(jac, omega, min_det: float):
