@@ -1,6 +1,5 @@
 """``quatgimbal characterize`` on the simulator: bandwidth and latency match the servo model."""
 
-import copy
 import json
 import math
 from pathlib import Path

@@ -103,10 +103,9 @@ def run_for(gimbal, seconds: float, target, rate_hz: float = 200.0):
     """Command ``target`` every tick for ``seconds``; returns the last state."""
     t = gimbal.now()
     end = t + seconds
-    state = gimbal.read()
     while t < end:
         gimbal.wait_until(t)
-        state = gimbal.read()
+        gimbal.read()  # a control loop's read before each command (the bus traffic of one tick)
         gimbal.command(target)
         t += 1.0 / rate_hz
     return gimbal.read()

@@ -13,7 +13,7 @@ from quatgimbal import config
 from quatgimbal import quaternion as quat
 from quatgimbal.errors import ConfigError
 from quatgimbal.kinematics import Chain
-from quatgimbal.servo import SERVO_SPECS, ServoSettings, servo_gains
+from quatgimbal.servo import ServoSettings, servo_gains
 from quatgimbal.sim.model import (
     BASE_JOINTS, PAYLOAD_CAMERA, load_model, payload_orientation, set_joint_angles, xyzw_from_mujoco)
 

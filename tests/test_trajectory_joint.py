@@ -131,17 +131,73 @@ def test_pan_tilt_follows_a_look_at_file():
     assert np.max(np.linalg.norm(aim - wanted, axis=1)) < 1e-9
 
 
-def test_a_sharp_corner_is_replanned_within_the_limits():
-    """A sampled path that reverses its yaw rate abruptly: the samples at the full limits
-    overshoot by finite differences, so planning retries with a lower margin, says so,
-    and hands over a trajectory inside every limit."""
+def _sharp_corner():
+    """A sampled path that reverses its yaw rate abruptly at 1 s (and ends moving)."""
     from quatgimbal.trajectory.sampled import SampledOrientation
 
-    chain = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
     t = np.linspace(0.0, 2.0, 401)
     yaw = np.where(t < 1.0, t, 2.0 - t) * 1.5
-    q = Q.from_euler("ZYX", np.stack([yaw, 0.2 * t, 0.0 * t], axis=1))
-    jt = joint_trajectory(SampledOrientation(t, q), chain, 200.0)
+    return SampledOrientation(t, Q.from_euler("ZYX", np.stack([yaw, 0.2 * t, 0.0 * t], axis=1)))
+
+
+def test_a_sharp_corner_is_replanned_within_the_limits():
+    """Without jerk limits the time-optimal timing is bang-bang: the samples at the full
+    limits overshoot at the corner by finite differences, so planning retries with a
+    lower margin, says so, and hands over a trajectory inside every limit."""
+    chain = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
+    chain.max_jerks = np.full(chain.n, np.inf)
+    jt = joint_trajectory(_sharp_corner(), chain, 200.0)
     assert jt.report.margin < 0.98
     assert np.all(np.abs(jt.rates) <= chain.max_rates * (1 + 1e-6))
     assert np.all(np.abs(jt.accels) <= chain.max_accels * (1 + 1e-6))
+
+
+def _too_fast_yaw():
+    """A min-jerk yaw turn of 150° in 1 s: peak rate 281°/s against the limit of 180°/s,
+    acceleration and jerk of its own within the limits (866°/s², 9000°/s³)."""
+    return Move(Q.identity(), Q.from_axis_angle([0.0, 0.0, 1.0], math.radians(150.0)), min_jerk(1.0))
+
+
+def test_a_slowdown_keeps_the_jerk_limits():
+    """The time-optimal warp alone switches the path acceleration at once where it slows
+    the turn down (many times the jerk limit); with the config's jerk limits the slowdown
+    is smoothed: every sample within the rate, acceleration and jerk limits, nothing
+    reported, the turn a little longer than time-optimal."""
+    rate = 200.0
+    chain = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
+    unlimited = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
+    unlimited.max_jerks = np.full(unlimited.n, np.inf)
+    smooth, bang = (joint_trajectory(_too_fast_yaw(), c, rate) for c in (chain, unlimited))
+    for jt in (smooth, bang):
+        assert jt.report.regions and jt.report.regions[0].limit == "rate"
+        assert np.all(np.abs(jt.rates) <= chain.max_rates * (1 + 1e-6))
+        assert np.all(np.abs(jt.accels) <= chain.max_accels * (1 + 1e-6))
+    jerk = np.abs(np.diff(smooth.angles, n=3, axis=0)) * rate ** 3
+    bang_jerk = np.abs(np.diff(bang.angles, n=3, axis=0)) * rate ** 3
+    assert np.all(jerk <= chain.max_jerks * 1.05), np.degrees(jerk.max(axis=0))
+    assert not smooth.report.jerk_steps
+    assert bang_jerk.max() > 3 * chain.max_jerks.max()
+    assert bang.duration < smooth.duration < 1.2 * bang.duration
+
+
+def test_a_timing_s_own_acceleration_step_is_reported():
+    """A sampled path that reverses abruptly and ends moving: what no time scaling can
+    smooth is named in the report (joint, time, peak, limit), not hidden."""
+    chain = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
+    jt = joint_trajectory(_sharp_corner(), chain, 200.0)
+    steps = {step.joint: step for step in jt.report.jerk_steps}
+    assert "yaw" in steps and steps["yaw"].peak > steps["yaw"].limit == pytest.approx(chain.max_jerks[0])
+    assert "the timing's own jerk exceeds the 'yaw' limit" in str(jt.report)
+    assert asdict(jt.report)["jerk_steps"][0]["joint"] in steps
+
+
+def test_the_demo_is_within_the_jerk_limits_where_it_is_slowed():
+    """The demo trajectory's slowdown (the yaw rate limit near 6 s) at the demo's 200 Hz:
+    every sample within the jerk limits; without the smoothing it peaked at 5.7x."""
+    chain = Chain.from_config(config.load(ROOT / "configs/sim-3axis.toml"))
+    traj = load_trajectory(ROOT / "configs/trajectories/demo.toml", chain=chain)
+    jt = joint_trajectory(traj, chain, 200.0)
+    assert jt.report.regions
+    jerk = np.abs(np.diff(jt.angles, n=3, axis=0)) * 200.0 ** 3
+    assert np.all(jerk <= chain.max_jerks * 1.05), np.degrees(jerk.max(axis=0))
+    assert not jt.report.jerk_steps

@@ -21,6 +21,10 @@ def print_summary(result) -> None:
         joints = sorted({f"{r['joint']} {r['limit']}" for r in scaling["regions"]})
         rows.append(("slowed down", f"{scaling['original_duration']:.2f} s -> {scaling['duration']:.2f} s "
                                     f"for the joint limits ({', '.join(joints)}; see summary.json)"))
+    for step in scaling.get("jerk_steps", ()):
+        rows.append(("jerk over limit", f"{step['joint']}: {math.degrees(step['peak']):.0f}°/s³ at {step['t']:.2f} s "
+                                        f"(limit {math.degrees(step['limit']):.0f}°/s³): an acceleration step in the "
+                                        f"trajectory's own timing; s-curve or min-jerk timings avoid it"))
     for line in getattr(result, "stop_errors", ()):
         rows.append(("stop error", line))
     print_rows(rows)

@@ -177,9 +177,9 @@ def make_calibration(cfg: "GimbalConfig", identity: dict[str, tuple[int, int]], 
 
 def calibration_toml(calibration: Calibration) -> str:
     """The calibration file's text (TOML)."""
-    lines = [f"# Written by `quatgimbal calibrate`: the measured zero_offset_ticks and direction of",
+    lines = ["# Written by `quatgimbal calibrate`: the measured zero_offset_ticks and direction of",
              f"# {calibration.config.name}, which the config loader applies over the config's own values.",
-             f"# The config itself is not changed; delete this file to use its values again.",
+             "# The config itself is not changed; delete this file to use its values again.",
              f"calibrated = {calibration.date}",
              f'config = "{calibration.config.name}"']
     for j in calibration.joints:

@@ -22,9 +22,9 @@ from functools import cached_property
 
 from ..errors import ConfigError
 from ..servo import ACCELERATION_UNIT, PWM_FULL_SCALE, SERVO_SPECS
-from ..servo import TICKS_PER_TURN as TICKS_PER_REV
+from ..servo import TICKS_PER_TURN as TICKS_PER_REV  # noqa: F401 (the emulator's name for it)
 #: Present/Goal Velocity unit: 0.229 rev/min in rad/s.
-from ..servo import VELOCITY_UNIT as VELOCITY_UNIT_RAD_S
+from ..servo import VELOCITY_UNIT as VELOCITY_UNIT_RAD_S  # noqa: F401 (the emulator's name for it)
 
 EEPROM = "EEPROM"
 RAM = "RAM"

@@ -69,12 +69,12 @@ class Chain(LimitPolicy, Rates, FastPaths):
     angles; consecutive axes must not be parallel. ``limits`` (n, 2) rad, None = no
     limits. ``payload_rotation`` (x, y, z, w): payload frame in the last joint's frame.
     ``forward`` (3,): the payload's forward (viewing) axis in payload coordinates.
-    ``max_rates`` (rad/s) and ``max_accels`` (rad/s²) are carried for the trajectory
-    layer (default: unlimited).
+    ``max_rates`` (rad/s), ``max_accels`` (rad/s²) and ``max_jerks`` (rad/s³) are carried
+    for the trajectory layer (default: unlimited).
     """
 
     def __init__(self, axes, limits=None, payload_rotation=(0.0, 0.0, 0.0, 1.0),
-                 forward=(1.0, 0.0, 0.0), names=None, max_rates=None, max_accels=None):
+                 forward=(1.0, 0.0, 0.0), names=None, max_rates=None, max_accels=None, max_jerks=None):
         axes = np.array(axes, dtype=float)
         if axes.ndim != 2 or axes.shape[0] not in (2, 3) or axes.shape[1] != 3:
             raise ValueError(f"axes: expected shape (2, 3) or (3, 3), got {axes.shape}")
@@ -97,6 +97,7 @@ class Chain(LimitPolicy, Rates, FastPaths):
             raise ValueError(f"limits: expected [min, max] with min < max, got {self.limits.tolist()}")
         self.max_rates = self._per_joint(max_rates, "max_rates", (n,), math.inf)
         self.max_accels = self._per_joint(max_accels, "max_accels", (n,), math.inf)
+        self.max_jerks = self._per_joint(max_jerks, "max_jerks", (n,), math.inf)
         self.payload_rotation = Q.normalize(np.array(payload_rotation, dtype=float))
         self.forward_axis = np.array(forward, dtype=float) / np.linalg.norm(forward)
         self._payload_is_identity = bool(np.allclose(self.payload_rotation, [0, 0, 0, 1], rtol=0, atol=1e-15))
@@ -147,7 +148,7 @@ class Chain(LimitPolicy, Rates, FastPaths):
         return cls(axes=[j.axis for j in joints], limits=[j.limits for j in joints],
                    payload_rotation=cfg.payload.rotation, forward=cfg.payload.forward,
                    names=[j.name for j in joints], max_rates=[j.max_rate for j in joints],
-                   max_accels=[j.max_accel for j in joints])
+                   max_accels=[j.max_accel for j in joints], max_jerks=[j.max_jerk for j in joints])
 
     def __repr__(self) -> str:
         joints = ", ".join(f"{name}: axis {axis.tolist()}, limits [{_deg(lo)}, {_deg(hi)}]"

@@ -27,7 +27,7 @@ retarget is computed.
 
 from .base import Trajectory
 from .files import parse_trajectory
-from .joint import JointTrajectory, SlowRegion, TimeScaling, joint_trajectory
+from .joint import JerkStep, JointTrajectory, SlowRegion, TimeScaling, joint_trajectory
 from .move import Move
 from .retarget import Retarget, retarget
 from .sampled import SampledOrientation, sampled_joint_trajectory
@@ -39,6 +39,6 @@ from .timing import (MIN_JERK_PEAK_RATIO, Profile, TimingLaw, linear, min_jerk, 
 __all__ = [
     "Trajectory", "Profile", "TimingLaw", "linear", "min_jerk", "min_jerk_duration", "MIN_JERK_PEAK_RATIO",
     "trapezoid", "scurve", "Move",
-    "Waypoints", "Sequence", "Retarget", "retarget", "JointTrajectory", "TimeScaling", "SlowRegion",
+    "Waypoints", "Sequence", "Retarget", "retarget", "JointTrajectory", "TimeScaling", "SlowRegion", "JerkStep",
     "joint_trajectory", "parse_trajectory", "SampledOrientation", "sampled_joint_trajectory",
 ]

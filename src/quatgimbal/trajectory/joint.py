@@ -22,7 +22,13 @@
    decelerate in time, and a forward pass accelerates as much as allowed under it — the
    time-optimal timing for the limits, subject to ``dτ/dt <= 1``. So the trajectory is
    slowed only where, and as much as, a joint limit demands it (and in the ramps in and
-   out of such a stretch).
+   out of such a stretch). Those ramps switch the path acceleration at once (bang-bang),
+   a jerk no servo should see: with finite ``chain.max_jerks`` the slowdown is then
+   smoothed (see :func:`_jerk_smoothed`: never faster than the time-optimal timing, so the
+   rate limits still hold), its window widened until the jerk the warp adds
+   (θ′ s‴ + 3 θ″ s′ s″ with s = τ(t)) keeps the jerk limits at every sample. The path's
+   own jerk θ‴ s′³ is the trajectory's timing law (an s-curve, min-jerk), which a
+   slowdown only lowers; where nothing is slowed the timing is not touched.
 3. **Samples.** At the control rate the new time ``t_k = k / rate_hz`` is mapped to
    ``τ(t_k)``; the orientation there (``q_target``) is solved again (nearest the planned
    path) and the joint rates and accelerations follow from the chain rule. The result is
@@ -45,7 +51,7 @@ import numpy as np
 from ..errors import QuatgimbalError, ReachabilityError
 from .base import Trajectory, sample_times
 
-__all__ = ["JointTrajectory", "SlowRegion", "TimeScaling", "joint_trajectory"]
+__all__ = ["JerkStep", "JointTrajectory", "SlowRegion", "TimeScaling", "joint_trajectory"]
 
 #: Largest joint step (rad, any joint) between planning samples before bisecting.
 MAX_PLAN_STEP = math.radians(0.5)
@@ -67,6 +73,10 @@ _SLOW_TOL = 1e-6
 _IK_MAX_JUMP = 0.5
 #: planning samples per sequentially solved one
 _COARSE_STRIDE = 10
+#: the first smoothing window of a slowdown, in planning steps; each widening doubles it
+#: (a shallow dip needs a few ms, a deep one a few tenths of a second)
+_JERK_FIRST_WINDOW_STEPS = 4
+_JERK_WIDENINGS = 16
 
 
 @dataclass(frozen=True)
@@ -89,13 +99,30 @@ class SlowRegion:
 
 
 @dataclass(frozen=True)
+class JerkStep:
+    """Where the trajectory's own timing exceeds a joint's jerk limit at the control rate
+    (the third difference of its samples): an acceleration step in its timing law, e.g.
+    where a spline leaves rest, which no time scaling can smooth away (only a timing law
+    that starts and ends with zero acceleration, an s-curve or min-jerk, can).
+    ``joint``; ``t`` (s, new time) of the largest; ``peak`` and ``limit`` in rad/s³."""
+
+    joint: str
+    t: float
+    peak: float
+    limit: float
+
+
+@dataclass(frozen=True)
 class TimeScaling:
-    """How ``joint_trajectory`` changed the timing: durations (s) and the slowed regions."""
+    """How ``joint_trajectory`` changed the timing: durations (s) and the slowed regions;
+    ``jerk_steps``: where the trajectory's own timing exceeds a jerk limit (see
+    :class:`JerkStep`; the time scaling itself keeps them)."""
 
     original_duration: float
     duration: float
     regions: tuple[SlowRegion, ...] = ()
     margin: float = DEFAULT_MARGIN  # the fraction of the limits that was planned for
+    jerk_steps: tuple[JerkStep, ...] = ()
 
     @property
     def extra_time(self) -> float:
@@ -105,12 +132,14 @@ class TimeScaling:
         return bool(self.regions)
 
     def __str__(self) -> str:
+        steps = "".join(f"; the timing's own jerk exceeds the {j.joint!r} limit: {math.degrees(j.peak):.0f} deg/s³ "
+                        f"at {j.t:.3f} s (limit {math.degrees(j.limit):.0f})" for j in self.jerk_steps)
         if not self.regions:
-            return f"no time scaling needed ({self.duration:.3f} s)"
+            return f"no time scaling needed ({self.duration:.3f} s){steps}"
         parts = [f"{r.start:.3f}-{r.end:.3f} s (now {r.new_start:.3f}-{r.new_end:.3f} s) down to "
                  f"{100 * r.min_speed:.1f}% speed by the {r.joint!r} {r.limit} limit" for r in self.regions]
         return (f"time scaling: {self.original_duration:.3f} s -> {self.duration:.3f} s "
-                f"(+{self.extra_time:.3f} s); slowed " + "; ".join(parts))
+                f"(+{self.extra_time:.3f} s); slowed " + "; ".join(parts) + steps)
 
 
 class JointTrajectory:
@@ -303,12 +332,9 @@ def _plan(traj: Trajectory, chain, rate_hz: float, near, margin: float, plan_rat
     else:
         d1 = d2 = np.zeros_like(angles)
     x = _time_optimal_x(tau, d1, d2, vmax * margin, amax * margin)
-    warp = _Warp(tau, x)
-
-    t = sample_times(warp.duration, rate_hz)
-    tau_t, tau_rate, tau_accel = warp.evaluate(t)
+    jmax = np.asarray(getattr(chain, "max_jerks", np.full(len(vmax), math.inf)), dtype=float)
+    warp, t, tau_t, tau_rate, tau_accel, guide = _jerk_limited_warp(tau, angles, d1, d2, x, jmax * margin, rate_hz)
     q_target = traj.at(tau_t)[0]
-    guide = np.stack([np.interp(tau_t, tau, angles[:, j]) for j in range(angles.shape[1])], axis=1)
     out_angles = _solve(chain, q_target, guide, tau_t)
     p = np.stack([np.interp(tau_t, tau, d1[:, j]) for j in range(d1.shape[1])], axis=1)
     r = np.stack([np.interp(tau_t, tau, d2[:, j]) for j in range(d2.shape[1])], axis=1)
@@ -317,10 +343,143 @@ def _plan(traj: Trajectory, chain, rate_hz: float, near, margin: float, plan_rat
     outside = t > warp.duration
     rates[outside] = 0.0
     accels[outside] = 0.0
-    report = _report(traj.duration, warp, d1, d2, vmax, amax, names, margin)
+    report = _report(traj.duration, warp, d1, d2, vmax, amax, names, margin,
+                     _jerk_steps(t, out_angles, jmax, names))
     _check_samples(t, out_angles, rates, accels, vmax, amax, names, rate_hz)
     return JointTrajectory(t, out_angles, rates, accels, q_target, tau_t, tau_rate, names, report,
                            warp.duration, source=traj, warp=warp)
+
+
+def _sampled(tau, angles, warp: "_Warp", rate_hz: float):
+    """The warp at the control rate: new times t, (τ, dτ/dt, d²τ/dt²) there, and the
+    planning path's joint angles interpolated at those τ (the guide of the final IK)."""
+    t = sample_times(warp.duration, rate_hz)
+    tau_t, tau_rate, tau_accel = warp.evaluate(t)
+    guide = np.stack([np.interp(tau_t, tau, angles[:, j]) for j in range(angles.shape[1])], axis=1)
+    return t, tau_t, tau_rate, tau_accel, guide
+
+
+def _jerk_limited_warp(tau, angles, d1, d2, x, jmax, rate_hz: float):
+    """The warp of ``x`` (the time-optimal (dτ/dt)²) with each slowdown smoothed just
+    enough (:func:`_smoothed_slowdowns`) that the jerk the warp adds is within ``jmax``
+    (rad/s³) at every sample; unchanged where nothing is slowed or no jerk limit is set.
+    Returns the warp and :func:`_sampled`. Where slowdowns lie so close that their
+    smoothing overlaps, the whole path is smoothed with one window, widened until the
+    samples pass (:func:`_warp_jerk_within`)."""
+    warp = _Warp(tau, x)
+    if not np.isfinite(jmax).any() or float(np.min(x)) >= 1.0 - _SLOW_TOL or float(np.min(x)) <= 0.0:
+        return (warp, *_sampled(tau, angles, warp, rate_hz))
+    smooth, window = _smoothed_slowdowns(tau, d1, d2, x, jmax)
+    for _ in range(_JERK_WIDENINGS + 1):
+        warp = _Warp(tau, smooth)
+        sampled = _sampled(tau, angles, warp, rate_hz)
+        if _warp_jerk_within(tau, d1, d2, sampled, jmax) or window > 2.0 * float(tau[-1]):
+            break
+        window *= 2.0
+        smooth = _jerk_smoothed(tau, x, window)
+    return (warp, *sampled)  # the samples' check reports what is left
+
+
+def _smoothed_slowdowns(tau, d1, d2, x, jmax):
+    """``x`` with every slowed stretch smoothed by :func:`_jerk_smoothed` over the
+    narrowest window (doubling from a few planning steps) whose jerk in τ passes
+    :func:`_jerk_of_x_within` around it; each stretch on its own, so a shallow dip is not
+    widened as much as a deep one. Returns the result and the widest window (τ-s)."""
+    step = float(np.median(np.diff(tau)))
+    out = np.ones_like(x)
+    widest = 0.0
+    for a, b in _runs(x < 1.0 - _SLOW_TOL):
+        window = _JERK_FIRST_WINDOW_STEPS * step
+        for _ in range(_JERK_WIDENINGS + 1):
+            lo = int(np.searchsorted(tau, tau[a] - window - 2.0 * step))
+            hi = int(np.searchsorted(tau, tau[b - 1] + window + 2.0 * step, side="right"))
+            part = np.ones(hi - lo)
+            part[a - lo:b - lo] = x[a:b]
+            smooth = _jerk_smoothed(tau[lo:hi], part, window)
+            if _jerk_of_x_within(tau[lo:hi], d1[lo:hi], d2[lo:hi], smooth, jmax):
+                break
+            window *= 2.0
+        out[lo:hi] = np.minimum(out[lo:hi], smooth)
+        widest = max(widest, window)
+    return np.minimum(out, x), widest
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, end) index ranges where ``mask`` is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _jerk_of_x_within(tau, d1, d2, x, jmax) -> bool:
+    """The jerk a warp x = (dτ/dt)² adds, θ′ s‴ + 3 θ″ s′ s″ with s′ = √x, s″ = x′/2 and
+    s‴ = √x x″/2 (primes on x: d/dτ, by differences on the grid), within ``jmax``."""
+    if len(tau) < 3:
+        return True
+    dx = np.gradient(x, tau)
+    ddx = np.gradient(dx, tau)
+    speed = np.sqrt(np.maximum(x, 0.0))
+    jerk = np.abs(d1 * (0.5 * speed * ddx)[:, None] + 3.0 * d2 * (0.5 * speed * dx)[:, None])
+    return bool(np.all(jerk <= jmax * (1.0 + 1e-6)))
+
+
+def _jerk_smoothed(tau, x, window: float) -> np.ndarray:
+    """``x`` (dτ/dt)² on the planning grid ``tau``, lowered and smoothed over ``window`` τ-s:
+    a running minimum over the window, then a running mean over it.
+
+    The minimum makes the result never exceed ``x`` (so every rate limit still holds, and
+    nothing gets faster than planned); the mean bounds its second derivative in τ by
+    ``4 max|dx/dτ| / window``, so the path acceleration changes gradually (a bounded path
+    jerk) instead of switching at once. Computed on a uniform grid of about the planning
+    step (each cell takes the lowest ``x`` inside it) and interpolated back.
+    """
+    steps = np.diff(tau)
+    step = min(float(np.median(steps[steps > 0.0])) if np.any(steps > 0.0) else window, window / 8.0)
+    start, span = float(tau[0]), float(tau[-1] - tau[0])
+    cells = int(math.ceil(span / step)) + 1
+    grid = np.linspace(start, start + span, cells)
+    low = np.interp(grid, tau, x)
+    owner = np.clip(np.rint((tau - start) / (grid[1] - grid[0])).astype(np.intp), 0, cells - 1) if cells > 1 else \
+        np.zeros(len(tau), np.intp)
+    np.minimum.at(low, owner, x)
+    half = max(1, int(math.ceil(0.5 * window / max(grid[1] - grid[0], 1e-12))) if cells > 1 else 1)
+    floor = _running_min(low, half)
+    mean = _running_mean(floor, half)
+    return np.minimum(np.interp(tau, grid, mean), x)
+
+
+def _running_min(values: np.ndarray, half: int) -> np.ndarray:
+    """min of ``values[i - half : i + half + 1]`` (beyond the ends: no constraint), O(N)
+    (van Herk / Gil-Werman: prefix and suffix minima in blocks of the window)."""
+    width = 2 * half + 1
+    n = len(values)
+    padded = np.concatenate((np.full(half, np.inf), values, np.full(half + (-(n + 2 * half)) % width, np.inf)))
+    blocks = padded.reshape(-1, width)
+    prefix = np.minimum.accumulate(blocks, axis=1).reshape(-1)
+    suffix = np.minimum.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].reshape(-1)
+    return np.minimum(suffix[:n], prefix[width - 1:width - 1 + n])
+
+
+def _running_mean(values: np.ndarray, half: int) -> np.ndarray:
+    """mean of ``values[i - half : i + half + 1]``, the ends repeated beyond the array."""
+    padded = np.concatenate((np.full(half, values[0]), values, np.full(half, values[-1])))
+    total = np.concatenate(([0.0], np.cumsum(padded)))
+    width = 2 * half + 1
+    return (total[width:] - total[:-width]) / width
+
+
+def _warp_jerk_within(tau, d1, d2, sampled, jmax) -> bool:
+    """True when the jerk the warp itself adds, θ′ s‴ + 3 θ″ s′ s″ (s = τ(t); the path's
+    own θ‴ s′³ is the trajectory's timing law, which a slowdown only lowers), stays within
+    ``jmax`` at every sample (s‴ by differences at the control rate)."""
+    t, tau_t, tau_rate, tau_accel, _ = sampled
+    if len(t) < 2:
+        return True
+    jerk_of_warp = np.gradient(tau_accel, t)
+    for j in range(d1.shape[1]):
+        p, r = np.interp(tau_t, tau, d1[:, j]), np.interp(tau_t, tau, d2[:, j])
+        if np.any(np.abs(p * jerk_of_warp + 3.0 * r * tau_rate * tau_accel) > jmax[j] * (1.0 + 1e-6)):
+            return False
+    return True
 
 
 def _solve(chain, q, near, tau):
@@ -441,7 +600,23 @@ def _time_optimal_x(tau, d1, d2, vmax, amax) -> np.ndarray:
     return np.array(x)
 
 
-def _report(original: float, warp: _Warp, d1, d2, vmax, amax, names, margin: float) -> TimeScaling:
+def _jerk_steps(t, angles, jmax, names) -> tuple[JerkStep, ...]:
+    """Per joint, the largest third difference of the samples over ``jmax`` (one tick of
+    quantization: 5 % over counts)."""
+    if len(t) < 4:
+        return ()
+    dt = float(t[1] - t[0])
+    jerk = np.abs(np.diff(angles, n=3, axis=0)) / dt ** 3
+    steps = []
+    for j, name in enumerate(names):
+        k = int(np.argmax(jerk[:, j]))
+        if jerk[k, j] > jmax[j] * 1.05:
+            steps.append(JerkStep(joint=name, t=float(t[k + 2]), peak=float(jerk[k, j]), limit=float(jmax[j])))
+    return tuple(steps)
+
+
+def _report(original: float, warp: _Warp, d1, d2, vmax, amax, names, margin: float,
+            jerk_steps: tuple = ()) -> TimeScaling:
     slow = warp.speed < 1.0 - _SLOW_TOL
     regions = []
     if slow.any():
@@ -461,7 +636,7 @@ def _report(original: float, warp: _Warp, d1, d2, vmax, amax, names, margin: flo
                 min_speed=float(warp.speed[k]), joint=names[j_rate if by_rate else j_accel],
                 limit="rate" if by_rate else "accel"))
     return TimeScaling(original_duration=float(original), duration=warp.duration, regions=tuple(regions),
-                       margin=margin)
+                       margin=margin, jerk_steps=jerk_steps)
 
 
 def _check_samples(t, angles, rates, accels, vmax, amax, names, rate_hz) -> None:
