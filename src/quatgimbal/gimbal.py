@@ -64,6 +64,13 @@ class Gimbal(ABC):
     #: True when ``read().truth_q`` carries the payload's true orientation (simulator)
     has_truth: bool = False
 
+    @property
+    def wall_clock(self) -> bool:
+        """True when the gimbal's time runs on by itself (real servos; a simulator paced to
+        real time): whatever the loop spends between two ticks the servos spend holding
+        their last goal. False for a simulator that waits for the loop."""
+        return True
+
     @abstractmethod
     def read(self) -> JointState:
         """Measure every joint now."""

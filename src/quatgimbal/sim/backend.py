@@ -294,6 +294,12 @@ class SimGimbal(Gimbal):
         m.dof_damping[j.dof_adr] = j.damping_on if on else j.damping_off
         self._joint_torque[index] = on
 
+    @property
+    def wall_clock(self) -> bool:
+        """True only when paced to real time (``realtime``, or the viewer open): otherwise
+        simulated time waits for the loop."""
+        return bool(self.realtime or self._viewer is not None)
+
     def now(self) -> float:
         """Simulated time (s) since the gimbal was opened."""
         return self._steps * self._dt

@@ -87,9 +87,15 @@ class Mode:
     frame = "base"
     #: the run ends once the mode is ``done`` (retract)
     ends_run = False
+    #: :meth:`prepare` does slow work that the controller may run beside the loop
+    plans_ahead = False
 
     def __init__(self):
         self.done = False
+
+    def prepare(self, controller, start) -> None:
+        """Before the mode becomes active: slow work from the joint angles ``start`` (rad),
+        possibly in another thread while the previous mode runs (read the controller only)."""
 
     def start(self, tick: Tick, previous: "Mode | None") -> None:
         """Called at the first tick the mode is active."""

@@ -2,7 +2,9 @@
 in the base frame, played exactly.
 
 When the mode starts it plans the joint trajectory from the present setpoint
-(``trajectory.joint_trajectory``, nearest the present joints) and the approach to the
+(``trajectory.joint_trajectory``, nearest the present joints; on a wall-clock gimbal the
+controller has it planned beside the loop first, :meth:`TrajectoryMode.prepare`, while
+the previous mode goes on) and the approach from the present setpoint to the
 trajectory's first pose, at rest, through a copy of the setpoint filter (within the
 rate, acceleration and jerk limits, at most at the approach rate). Both are lists of
 samples on the control grid; each tick commands the next one (one period ahead: the
@@ -30,6 +32,9 @@ class TrajectoryMode(Mode):
     as ``run``/``move``/``replay`` record it."""
 
     name, frame = "trajectory", "base"
+    #: planning takes a while (a long joint trajectory ~0.1 s): on a wall-clock gimbal the
+    #: controller runs :meth:`prepare` beside the loop while the previous mode goes on
+    plans_ahead = True
 
     def __init__(self, trajectory, *, source_times=None, align_time: bool = False, label: str = "trajectory"):
         super().__init__()
@@ -38,19 +43,30 @@ class TrajectoryMode(Mode):
         self.approach = []
         self.t_start = 0.0
         self.report = None
+        self._planned = None
 
-    def start(self, tick: Tick, previous) -> None:
+    def prepare(self, controller, start) -> None:
+        """Plan the joint trajectory from the joint angles ``start`` (rad): the slow part of
+        :meth:`start`, which then only adds the approach. Safe beside the running loop: it
+        reads the controller's chain, rate and limits, and changes nothing of it."""
+        self._planned = self._plan(controller, np.asarray(start, float))
+
+    def _plan(self, controller, start: np.ndarray):
         from ...trajectory import JointTrajectory, joint_trajectory
 
-        controller = tick.controller
-        chain = controller.chain
-        start = np.asarray(tick.setpoint, float)
         trajectory = self.trajectory
         if callable(trajectory) and not hasattr(trajectory, "at"):
             trajectory = trajectory(controller, start)
         if not isinstance(trajectory, JointTrajectory):
-            trajectory = joint_trajectory(trajectory, chain, controller.rate_hz, near=start)
-        self.joint_traj = jt = trajectory
+            trajectory = joint_trajectory(trajectory, controller.chain, controller.rate_hz, near=start)
+        return trajectory
+
+    def start(self, tick: Tick, previous) -> None:
+        controller = tick.controller
+        chain = controller.chain
+        start = np.asarray(tick.setpoint, float)
+        planned, self._planned = self._planned, None
+        self.joint_traj = jt = planned if planned is not None else self._plan(controller, start)
         self.report = jt.report
         n = int(math.floor(jt.duration * controller.rate_hz + 1e-9)) + 1
         on_grid = len(jt.t) >= n and np.allclose(jt.t[:n], np.arange(n) * tick.dt, atol=1e-9)
