@@ -361,6 +361,11 @@ def test_the_loops_plain_python_quaternions_agree_with_the_core(values, v):
     np.testing.assert_allclose(qmul(p, q), quat.multiply(p, q), atol=1e-12)
     np.testing.assert_allclose(qconj(p), quat.conjugate(p), atol=0)
     np.testing.assert_allclose(qrot(p, v), quat.rotate(p, np.array(v)), atol=1e-12)
+    # float64 arrays (a sensor's reading) give plain floats, the same bits as tuples of floats
+    pt, qt = tuple(p.tolist()), tuple(q.tolist())
+    for fn, args, same in ((qmul, (p, q), (pt, qt)), (qconj, (p,), (pt,)), (qrot, (p, np.array(v)), (pt, v))):
+        out = fn(*args)
+        assert all(type(x) is float for x in out) and out == fn(*same)
 
 
 @settings(derandomize=True, max_examples=60)

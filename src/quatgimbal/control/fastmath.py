@@ -2,7 +2,9 @@
 microseconds; numpy's per-call overhead on 4-element arrays is most of that).
 
 Quaternions are tuples (x, y, z, w), scalar last, Hamilton product, as everywhere in the
-project; results agree with :mod:`quatgimbal.quaternion` to rounding (tested).
+project; results agree with :mod:`quatgimbal.quaternion` to rounding (tested). Inputs may
+also be float64 arrays (a sensor's reading): they are read as plain floats first, since
+arithmetic on numpy scalars costs about ten times more (the results are the same bits).
 """
 
 from __future__ import annotations
@@ -14,21 +16,22 @@ import numpy as np
 
 def qmul(p, q) -> tuple:
     """p ⊗ q."""
-    px, py, pz, pw = p
-    qx, qy, qz, qw = q
+    px, py, pz, pw = p.tolist() if type(p) is np.ndarray else p
+    qx, qy, qz, qw = q.tolist() if type(q) is np.ndarray else q
     return (pw * qx + px * qw + py * qz - pz * qy, pw * qy - px * qz + py * qw + pz * qx,
             pw * qz + px * qy - py * qx + pz * qw, pw * qw - px * qx - py * qy - pz * qz)
 
 
 def qconj(q) -> tuple:
-    x, y, z, w = q
+    """The conjugate of ``q`` (the inverse of a unit quaternion)."""
+    x, y, z, w = q.tolist() if type(q) is np.ndarray else q
     return (-x, -y, -z, w)
 
 
 def qrot(q, v) -> tuple:
     """``v`` (3,) turned by unit ``q``."""
-    x, y, z, w = q
-    vx, vy, vz = v
+    x, y, z, w = q.tolist() if type(q) is np.ndarray else q
+    vx, vy, vz = v.tolist() if type(v) is np.ndarray else v
     tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
     return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
