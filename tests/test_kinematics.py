@@ -99,6 +99,17 @@ def test_forward_is_the_product_of_the_joint_rotations():
     assert_same_orientation(chain.forward(batch)[0, 0], expected, 1e-15)
 
 
+def test_forward_floats_is_forward_in_plain_floats():
+    """The control loop's single pose: the same bits as forward(), a tuple of floats."""
+    chain = Chain(ZXY, payload_rotation=unit([0.1, -0.2, 0.3, 0.9]))
+    for angles in (np.array([0.4, -0.3, 1.1]), np.array([0, 1, 2]), [0.4, -0.3, 1.1]):
+        q = chain.forward_floats(angles)
+        assert type(q) is tuple and all(type(c) is float for c in q)
+        assert q == tuple(chain.forward(angles).tolist())
+    with pytest.raises(ValueError, match="finite"):
+        chain.forward_floats(np.array([0.0, np.nan, 0.0]))
+
+
 def test_forward_matches_scipy_intrinsic_zxy():
     Rotation = pytest.importorskip("scipy.spatial.transform").Rotation
     angles = np.random.default_rng(1).uniform(-3, 3, (500, 3))

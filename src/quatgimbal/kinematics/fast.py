@@ -31,6 +31,15 @@ class FastPaths:
                           w * bz + x * by - y * bx + z * bw, w * bw - x * bx - y * by - z * bz)
         return x, y, z, w
 
+    def forward_floats(self, angles) -> tuple:
+        """forward() of one pose (``angles`` (n,) rad) as a tuple (x, y, z, w) of plain
+        floats: the same bits, without building an array (the control loop's hot path)."""
+        if type(angles) is np.ndarray and angles.shape == (self.n,) and angles.dtype is _F64:
+            thetas = angles.tolist()
+            if math.isfinite(sum(thetas)):
+                return self._forward_single(thetas)
+        return tuple(self.forward(angles).tolist())  # validated (and explained) by forward
+
     def _fast_near(self, near):
         if near is None:
             return self._zero
