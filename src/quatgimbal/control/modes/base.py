@@ -104,7 +104,7 @@ class Mode:
 
 def zyx(q) -> tuple[float, float, float]:
     """(yaw, pitch, roll) in rad: the ZYX Euler angles of ``q``, plain floats."""
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = q.tolist() if type(q) is np.ndarray else map(float, q)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))

@@ -35,7 +35,7 @@ class FollowMode(Mode):
 
     def update(self, tick: Tick) -> Target:
         yaw = self.yaw.update(zyx(tick.base_q)[0], tick.dt)
-        return Target(q=from_zyx(yaw, self.pitch, 0.0), omega=np.array((0.0, 0.0, self.yaw.rate)), frame="world")
+        return Target(q=from_zyx(yaw, self.pitch, 0.0), omega=(0.0, 0.0, self.yaw.rate), frame="world")
 
     def describe(self) -> dict:
         return {"mode": self.name, "tau_s": self.tau_s, "yaw_deadband_deg": math.degrees(self.yaw_deadband),
