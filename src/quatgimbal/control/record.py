@@ -31,6 +31,7 @@ from __future__ import annotations
 import fcntl
 import itertools
 import json
+import locale
 import math
 import os
 from dataclasses import dataclass, field
@@ -87,7 +88,8 @@ class ErrorStats:
 
 @dataclass
 class RunRecord:
-    """Writes one run's folder. Use as a context manager; rows are flushed every tick."""
+    """Writes one run's folder. Use as a context manager; each row reaches the operating
+    system as it is written (every tick)."""
 
     folder: Path
     joint_names: tuple[str, ...]
@@ -104,31 +106,37 @@ class RunRecord:
         header = columns(self.joint_names, self.with_truth, self.with_source_t)
         self._row = ",".join(["%s" if name in TEXT_COLUMNS else "%.10g" for name in header]) + "\n"
         self._no_truth = [math.nan] * 4
+        # unbuffered: each write goes to the operating system at once (no flush to forget);
+        # the text encoded as a text file would be (the locale's preferred encoding)
+        self._encoding = locale.getpreferredencoding(False)
         try:
-            self._file = self.csv_path.open("x")  # never over an earlier record (see prepare_folder)
+            self._file = self.csv_path.open("xb", buffering=0)  # never over an earlier record (see prepare_folder)
         except FileExistsError:
             self._lock.release()
             raise RecordError(f"{self.folder}: holds the record of an earlier run (run.csv); pass --force to "
                               f"replace it, or give another --out") from None
-        self._file.write(",".join(header) + "\n")
-        self._file.flush()
+        self._put(",".join(header) + "\n")
 
     def write(self, t, target_q, cmd, meas, meas_q, error_deg, truth_q=None, moving=True, *, tracked=None,
               base_q=(0.0, 0.0, 0.0, 1.0), mode="", source_t=math.nan) -> None:
         """Append one tick and flush it to the operating system (a killed process loses
         nothing already written). ``tracked`` (default ``t >= 0``): the tick counts in the
         error statistics; ``base_q``, ``mode``, ``source_t``: see the module doc."""
-        values = [t, *_floats(target_q), *_floats(cmd), *_floats(meas), *_floats(meas_q), error_deg]
-        if self.with_truth:
-            values += _floats(truth_q) if truth_q is not None else self._no_truth
-        values += [*_floats(base_q), mode]
-        if self.with_source_t:
-            values.append(source_t)
-        self._file.write(self._row % tuple(values))
-        self._file.flush()
+        truth = (self._no_truth if truth_q is None else _floats(truth_q)) if self.with_truth else ()
+        last = (source_t,) if self.with_source_t else ()
+        values = (t, *_floats(target_q), *_floats(cmd), *_floats(meas), *_floats(meas_q), error_deg, *truth,
+                  *_floats(base_q), mode, *last)
+        self._put(self._row % values)
         self.ticks += 1
         if (t >= 0.0) if tracked is None else tracked:
             self.stats.add(float(error_deg), moving)
+
+    def _put(self, text: str) -> None:
+        """``text`` to the operating system now: one write call (and more only if the
+        system took part of it)."""
+        data = text.encode(self._encoding)
+        while data:
+            data = data[self._file.write(data):]
 
     def close(self, summary: dict) -> Path:
         """Close ``run.csv`` and write ``summary.json`` (``summary`` merged with the error
@@ -213,7 +221,11 @@ def unique_folder(parent, stem: str) -> Path:
     raise AssertionError("unreachable")
 
 
-def _floats(values) -> list:
+def _floats(values):
+    """``values`` as a sequence of plain floats: a tuple or list as it is, an array's ``tolist()``."""
+    kind = type(values)
+    if kind is tuple or kind is list:
+        return values
     return values.tolist() if hasattr(values, "tolist") else list(values)
 
 
