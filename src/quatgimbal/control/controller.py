@@ -308,31 +308,31 @@ class Controller:
 
     def _tick(self, record) -> bool:
         """One tick; True when the active mode ended the run."""
-        gimbal, chain = self.gimbal, self.chain
+        gimbal = self.gimbal
         self._apply_commands()
         if self.base_motion is not None:
             q_v, w_v = self.base_motion.at(self.elapsed)
             gimbal.set_base_orientation(q_v, w_v)
         tick = self._observe()
-        state, mode = tick.state, self.mode
+        mode = self.mode
         target = mode.update(tick)
         cmd, rates = self._setpoint(target, tick)
         gimbal.command(cmd, rates)
-        self._record(record, tick, target, cmd, rates, state, mode)
+        self._record(record, tick, target, cmd, rates, tick.state, mode)
         return mode.ends_run and mode.done
 
     def _observe(self) -> Tick:
         """Read the joints and the attitude; start the active mode if it is new."""
-        chain = self.chain
         state = self.gimbal.read()
         if self.attitude is not None:
             base_q, base_gyro = self.attitude()
         else:
             base_q, base_gyro = None, None
         setpoint = self.filter.position
-        camera = chain.forward(setpoint)
-        if base_q is not None:
-            camera = qmul(base_q, camera)
+        if base_q is not None:  # in the world: (x, y, z, w) plain floats
+            camera = qmul(base_q, self.chain.forward_floats(setpoint))
+        else:
+            camera = self.chain.forward(setpoint)
         tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, setpoint, camera, self)
         self._last_tick = tick
         mode = self.mode
@@ -482,18 +482,14 @@ class Controller:
     _last_tick = None
 
     def _record(self, record, tick: Tick, target: Target, cmd, rates, state, mode) -> None:
-        chain = self.chain
-        base_q = tick.base_q if tick.base_q is not None else _IDENTITY
-        if target.record_q is not None:
-            target_q = target.record_q
-            if target.record_frame == "base" and tick.base_q is not None:
-                target_q = qmul(base_q, target_q)
-        elif target.q is not None:
-            target_q = target.q if target.frame == "world" or tick.base_q is None else qmul(base_q, target.q)
-        else:
-            target_q = qmul(base_q, chain.forward(np.asarray(target.joints, float)))
-        meas_q = chain.forward(state.positions)
-        if tick.base_q is not None:
+        """The tick's row in the record and the observers' TickData (without either: nothing)."""
+        if record is None and not self.observers:
+            return
+        world = tick.base_q is not None
+        base_q = tick.base_q if world else _IDENTITY
+        target_q = self._asked_q(target, base_q, world)
+        meas_q = self.chain.forward_floats(state.positions)
+        if world:
             meas_q = qmul(base_q, meas_q)
         t = self.elapsed - self._origin_shift
         if record is not None:
@@ -506,6 +502,16 @@ class Controller:
                             np.asarray(meas_q, float), np.asarray(base_q, float), target.status)
             for observer in self.observers:
                 observer(data)
+
+    def _asked_q(self, target: Target, base_q, world: bool):
+        """The camera orientation ``target`` asks for (x, y, z, w) in the world (the record's
+        ``target_q``); ``base_q`` the base attitude (identity without one, ``world`` False)."""
+        if target.record_q is not None:
+            q = target.record_q
+            return qmul(base_q, q) if world and target.record_frame == "base" else q
+        if target.q is not None:
+            return qmul(base_q, target.q) if world and target.frame != "world" else target.q
+        return qmul(base_q, self.chain.forward_floats(np.asarray(target.joints, float)))
 
     def _time_scaling(self) -> dict:
         """The time-scaling report of the last planned trajectory (empty without one)."""
@@ -535,7 +541,7 @@ class Controller:
 
 
 
-_IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 def _imu_attitude(gimbal):
