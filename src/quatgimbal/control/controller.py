@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import ConfigError, QuatgimbalError, ReachabilityError
 from ..gimbal import Gimbal
 from .modes.base import Mode, Target, Tick
-from .fastmath import joint_rates3, qconj, qmul, qrot
+from .fastmath import floats, joint_rates3, qconj, qmul, qrot
 from .setpoint import SetpointFilter
 from .stopping import Terminated, apply_policy, save_traceback, signals_as_exceptions, signals_deferred
 from .summary import RunResult, TrackingError, jsonable_report, run_summary
@@ -147,6 +147,7 @@ class Controller:
         self.elapsed = 0.0
         self._started = False
         self._goal_rates = None
+        self._zeros = [0.0] * n  # rates or accelerations at rest (shared: never changed)
 
     # ------------------------------------------------------------------ commands
     @property
@@ -342,6 +343,8 @@ class Controller:
         return tick
 
     def _apply_commands(self) -> None:
+        if not (self._pending or self._schedule):  # most ticks: nothing to apply, no lock taken
+            return
         with self._lock:
             due = [m for t, m in self._schedule if t <= self.elapsed + 1e-9]
             if due:
@@ -379,11 +382,14 @@ class Controller:
             p, v, _ = f.step(target.joints, target.rates, synchronize=target.synchronize, max_rate=target.max_rate)
         else:
             goal, goal_rates = self.solve(target.q, target.omega, target.frame, tick)
-            if goal_rates is None:
-                goal_rates = np.zeros(self.chain.n)
+            goal_rates = self._zeros if goal_rates is None else floats(goal_rates)
             # the target's acceleration from its rate's change (zero at a mode's first tick)
             previous, self._goal_rates = self._goal_rates, goal_rates
-            accels = (goal_rates - previous) * self.rate_hz if previous is not None else np.zeros(self.chain.n)
+            if previous is None:
+                accels = self._zeros
+            else:
+                rate_hz = self.rate_hz
+                accels = [(r - r0) * rate_hz for r, r0 in zip(goal_rates, previous)]
             p, v, _ = f.track(goal, goal_rates, accels)
         self.filter_finished = f.finished
         if f.clamped:
@@ -393,16 +399,20 @@ class Controller:
         return p, v  # lists of floats: the backends and the record take them as they are
 
     def to_base(self, q, omega, frame: str, tick: Tick):
-        """An orientation and rate in ``frame`` as the camera's in the base frame."""
+        """An orientation and rate in ``frame`` as the camera's in the base frame (from the
+        world: tuples of plain floats, (x, y, z, w) and rad/s; in the base: as they are)."""
         if frame == "base":
             return q, omega
         inv = qconj(tick.base_q)
         q_rel = qmul(inv, q)
-        w_rel = None if omega is None else np.subtract(qrot(inv, omega), tick.base_gyro)
-        return q_rel, w_rel
+        if omega is None:
+            return q_rel, None
+        (wx, wy, wz), (gx, gy, gz) = qrot(inv, omega), floats(tick.base_gyro)
+        return q_rel, (wx - gx, wy - gy, wz - gz)
 
     def solve(self, q, omega, frame: str, tick: Tick):
-        """Joint target (rad) and rates (rad/s) for the camera at ``q`` turning at ``omega``."""
+        """Joint target (rad, an array) and rates (rad/s, a sequence; None without
+        ``omega``) for the camera at ``q`` turning at ``omega``."""
         chain = self.chain
         q_rel, w_rel = self.to_base(q, omega, frame, tick)
         q_rel = np.array(q_rel, dtype=float)  # the chain's single-pose fast path takes a float64 array
@@ -414,10 +424,10 @@ class Controller:
             angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
         if w_rel is None:
             return angles, None
-        w_rel = np.asarray(w_rel, dtype=float)
-        rates = joint_rates3(self._axes, angles.tolist(), w_rel.tolist(), JOINT_RATES_MIN_DET) if chain.n == 3 else None
+        w_rel = floats(w_rel)
+        rates = joint_rates3(self._axes, angles.tolist(), w_rel, JOINT_RATES_MIN_DET) if chain.n == 3 else None
         if rates is None:  # a pan-tilt, or near gimbal lock: damped least squares
-            rates = chain.joint_rates(angles, w_rel, least_squares=True)
+            rates = chain.joint_rates(angles, np.asarray(w_rel, dtype=float), least_squares=True)
         return angles, rates
 
     def limit_in_the_way(self, q, frame: str) -> str | None:

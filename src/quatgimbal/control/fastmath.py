@@ -14,6 +14,11 @@ import math
 import numpy as np
 
 
+def floats(v):
+    """``v`` as plain floats where it is an array (its ``tolist()``); anything else as it is."""
+    return v.tolist() if type(v) is np.ndarray else v
+
+
 def qmul(p, q) -> tuple:
     """p ⊗ q."""
     px, py, pz, pw = p.tolist() if type(p) is np.ndarray else p
@@ -37,24 +42,24 @@ def qrot(q, v) -> tuple:
 
 
 def joint_rates3(axes, angles, omega, min_det: float):
-    """Joint rates (rad/s) of a 3-axis chain making the payload turn at ``omega`` (rad/s,
-    base frame) at ``angles``: the 3x3 Jacobian (each joint's axis in the base frame)
-    solved by Cramer's rule; None where ``|det| < min_det`` (near gimbal lock: the caller
-    falls back to damped least squares)."""
+    """Joint rates (rad/s, a tuple of floats) of a 3-axis chain making the payload turn at
+    ``omega`` (rad/s, base frame) at ``angles``: the 3x3 Jacobian (each joint's axis in the
+    base frame) solved by Cramer's rule; None where ``|det| < min_det`` (near gimbal lock:
+    the caller falls back to damped least squares)."""
     (a1, a2, a3), (t1, t2, _) = axes, angles
     h1, h2 = 0.5 * t1, 0.5 * t2
     s1, s2 = math.sin(h1), math.sin(h2)
     r1 = (a1[0] * s1, a1[1] * s1, a1[2] * s1, math.cos(h1))
     r12 = qmul(r1, (a2[0] * s2, a2[1] * s2, a2[2] * s2, math.cos(h2)))
     c1, c2, c3 = a1, qrot(r1, a2), qrot(r12, a3)
-    det = (c1[0] * (c2[1] * c3[2] - c2[2] * c3[1]) - c2[0] * (c1[1] * c3[2] - c1[2] * c3[1])
-           + c3[0] * (c1[1] * c2[2] - c1[2] * c2[1]))
+    det = _det3(c1, c2, c3)
     if abs(det) < min_det:
         return None
     wx, wy, wz = omega
-
-    def det3(u, v, w):
-        return u[0] * (v[1] * w[2] - v[2] * w[1]) - v[0] * (u[1] * w[2] - u[2] * w[1]) + w[0] * (u[1] * v[2] - u[2] * v[1])
-
     o = (wx, wy, wz)
-    return np.array((det3(o, c2, c3) / det, det3(c1, o, c3) / det, det3(c1, c2, o) / det))
+    return (_det3(o, c2, c3) / det, _det3(c1, o, c3) / det, _det3(c1, c2, o) / det)
+
+
+def _det3(u, v, w) -> float:
+    """The determinant of the 3x3 matrix with columns u, v, w."""
+    return u[0] * (v[1] * w[2] - v[2] * w[1]) - v[0] * (u[1] * w[2] - u[2] * w[1]) + w[0] * (u[1] * v[2] - u[2] * v[1])
