@@ -55,8 +55,10 @@ class FastPaths:
         best = choose_one(cands, near, self._lo_list, self._hi_list)
         if best is None:
             return None
-        if max_jump is not None and max(abs(b - v) for b, v in zip(best, near)) > max_jump:
-            return None  # maybe a forced jump: the batch path decides and explains
+        if max_jump is not None:
+            for b, v in zip(best, near):
+                if abs(b - v) > max_jump:
+                    return None  # maybe a forced jump: the batch path decides and explains
         return np.array(best)
 
     def _fast_inverse(self, q, near, max_jump):
