@@ -185,15 +185,10 @@ class SetpointFilter:
         joints are near again. ``self.limited`` is True while a
         limit shapes the motion."""
         inp = self._inp
-        p, v, a = inp.current_position, inp.current_velocity, inp.current_acceleration
-        tp = target.tolist() if hasattr(target, "tolist") else list(target)
-        tv = rates.tolist() if hasattr(rates, "tolist") else list(rates)
-        ta = accels.tolist() if hasattr(accels, "tolist") else list(accels)
-        lo, hi, vmax, amax, jmax = self._limits_py
-        near = self._near
-        scale = 1.0 if near else 0.5  # hysteresis: back to tracking only when well within
-        near = all(abs(t - x) <= scale * far for t, x, far in zip(tp, p, self.far_position))
-        self._near = near
+        p = inp.current_position
+        tp, tv, ta = _floats(target), _floats(rates), _floats(accels)
+        scale = 1.0 if self._near else 0.5  # hysteresis: back to tracking only when well within
+        self._near = near = _within(tp, p, self.far_position, scale)
         if not near:  # far: to the target's position, time-optimally (a run-up to its
             # moving state could start backwards); the tracking law takes over when near
             result = self.step(tp, None)
@@ -203,26 +198,32 @@ class SetpointFilter:
         k1, k2, k3 = w * w * w, 3.0 * w * w, 3.0 * w
         dt2, dt3 = dt * dt / 2.0, dt * dt * dt / 6.0
         limited = False
-        p1, v1, a1 = [0.0] * self.n, [0.0] * self.n, [0.0] * self.n
-        for i in range(self.n):
-            pi, vi, ai = p[i], v[i], a[i]
-            j = k1 * (tp[i] - pi) + k2 * (tv[i] - vi) + k3 * (ta[i] - ai)
-            jm, am, vm = jmax[i], amax[i], vmax[i]
+        p1, v1, a1 = [], [], []
+        for pi, vi, ai, tpi, tvi, tai, lo, hi, vm, am, jm in zip(p, inp.current_velocity, inp.current_acceleration,
+                                                                 tp, tv, ta, *self._limits_py):
+            j = k1 * (tpi - pi) + k2 * (tvi - vi) + k3 * (tai - ai)
             # the accelerations from which the jerk limit can still keep the rate within ±vm
-            a_hi = min(am, _accel_room(vm - vi, jm, dt))
-            a_lo = max(-am, -_accel_room(vm + vi, jm, dt))
-            j_lo, j_hi = max(-jm, (a_lo - ai) / dt), min(jm, (a_hi - ai) / dt)
+            # (the bounds as conditionals: min() and max() of two floats cost 7x more)
+            a_hi, a_lo = _accel_room(vm - vi, jm, dt), -_accel_room(vm + vi, jm, dt)
+            a_hi = a_hi if a_hi < am else am  # min(am, a_hi)
+            a_lo = a_lo if a_lo > -am else -am  # max(-am, a_lo)
+            j_lo, j_hi = (a_lo - ai) / dt, (a_hi - ai) / dt
+            j_lo = j_lo if j_lo > -jm else -jm  # max(-jm, j_lo)
+            j_hi = j_hi if j_hi < jm else jm  # min(jm, j_hi)
             if j_lo > j_hi:  # already beyond: brake as hard as the jerk limit allows
                 j_lo = j_hi = -jm if vi > 0 else jm
             if j < j_lo or j > j_hi:
                 j, limited = min(max(j, j_lo), j_hi), True
-            a1[i] = ai + j * dt
-            v1[i] = vi + ai * dt + j * dt2
-            p1[i] = pi + vi * dt + ai * dt2 + j * dt3
-            if p1[i] < lo[i] or p1[i] > hi[i]:  # the last guard: never past a joint limit
-                p1[i] = min(max(p1[i], lo[i]), hi[i])
-                v1[i] = a1[i] = 0.0
+            ai1 = ai + j * dt
+            vi1 = vi + ai * dt + j * dt2
+            pi1 = pi + vi * dt + ai * dt2 + j * dt3
+            if pi1 < lo or pi1 > hi:  # the last guard: never past a joint limit
+                pi1 = min(max(pi1, lo), hi)
+                vi1 = ai1 = 0.0
                 limited = True
+            p1.append(pi1)
+            v1.append(vi1)
+            a1.append(ai1)
         inp.current_position, inp.current_velocity, inp.current_acceleration = p1, v1, a1
         self.limited = limited
         self.finished = False
@@ -249,6 +250,19 @@ class SetpointFilter:
         other = SetpointFilter(self.n, self.dt, np.stack([self.lo, self.hi], axis=1), self.vmax, self.amax, self.jmax)
         other.reset(*self.state)
         return other
+
+
+def _floats(values) -> list:
+    """``values`` (rad, rad/s or rad/s² per joint) as a list of plain floats."""
+    return values.tolist() if hasattr(values, "tolist") else list(values)
+
+
+def _within(target, position, far, scale: float) -> bool:
+    """True when every joint's ``position`` is within ``scale`` x ``far`` of its ``target``."""
+    for t, x, f in zip(target, position, far):
+        if not abs(t - x) <= scale * f:
+            return False
+    return True
 
 
 def _accel_room(room: float, jmax: float, dt: float) -> float:
