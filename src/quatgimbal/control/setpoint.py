@@ -153,11 +153,12 @@ class SetpointFilter:
         else:  # a move to a pose: gentle, like a min-jerk approach, but never below the
             # present motion (Ruckig cannot start from a state beyond its limits)
             self._speed = max_rate
-            rate = np.minimum(self.vmax, np.maximum(max_rate, np.abs(inp.current_velocity)))
-            accel = np.minimum(self.amax, np.maximum(POSE_ACCEL_PER_RATE * max_rate, np.abs(inp.current_acceleration)))
-            inp.max_velocity = rate.tolist()
-            inp.max_acceleration = accel.tolist()
-            inp.max_jerk = np.minimum(self.jmax, POSE_JERK_PER_ACCEL * accel).tolist()
+            accel_rate = POSE_ACCEL_PER_RATE * max_rate
+            rate = [min(vm, max(max_rate, abs(v))) for vm, v in zip(self.vmax.tolist(), inp.current_velocity)]
+            accel = [min(am, max(accel_rate, abs(a))) for am, a in zip(self.amax.tolist(), inp.current_acceleration)]
+            inp.max_velocity = rate
+            inp.max_acceleration = accel
+            inp.max_jerk = [min(jm, POSE_JERK_PER_ACCEL * a) for jm, a in zip(self.jmax.tolist(), accel)]
         result = self._otg.update(inp, self._out)
         if result not in self._ok:
             raise RuntimeError(f"setpoint filter: Ruckig returned {result} for target {goal}")
@@ -165,7 +166,7 @@ class SetpointFilter:
         out = self._out
         out.pass_to_input(inp)
         position = out.new_position
-        if any(x < a or x > b for x, a, b in zip(position, lo, hi)):  # cannot brake in time: stop at the limit
+        if not _inside(position, lo, hi):  # cannot brake in time: stop at the limit
             position = [min(max(x, a), b) for x, a, b in zip(position, lo, hi)]
             inp.current_position = position
             inp.current_velocity = inp.current_acceleration = [0.0] * self.n
@@ -261,6 +262,14 @@ def _within(target, position, far, scale: float) -> bool:
     """True when every joint's ``position`` is within ``scale`` x ``far`` of its ``target``."""
     for t, x, f in zip(target, position, far):
         if not abs(t - x) <= scale * f:
+            return False
+    return True
+
+
+def _inside(position, lo, hi) -> bool:
+    """True when every joint's ``position`` lies within [``lo``, ``hi``] (rad)."""
+    for x, a, b in zip(position, lo, hi):
+        if x < a or x > b:
             return False
     return True
 
