@@ -27,8 +27,7 @@ class PoseMode(Mode):
         self.joints = np.asarray(self.pose(tick), float)
 
     def update(self, tick: Tick) -> Target:
-        self.done = tick.controller.filter_finished and bool(
-            np.allclose(tick.setpoint, self.joints, atol=1e-9))
+        self.done = tick.controller.filter_finished and _close(tick.setpoint, self.joints, 1e-9)
         return Target(joints=self.joints, rates=None, synchronize=True, max_rate=tick.controller.approach_rate,
                       status="done" if self.done else "moving", moving=not self.done)
 
@@ -37,6 +36,15 @@ class PoseMode(Mode):
         if self.joints is not None:
             out["joints_deg"] = [math.degrees(a) for a in self.joints]
         return out
+
+
+def _close(setpoint, pose, atol: float, rtol: float = 1e-5) -> bool:
+    """``np.allclose(setpoint, pose, rtol, atol)`` of finite angles (rad) in plain floats:
+    every joint within ``atol + rtol·|pose|``."""
+    for s, p in zip(np.asarray(setpoint, float).tolist(), np.asarray(pose, float).tolist()):
+        if not abs(s - p) <= atol + rtol * abs(p):
+            return False
+    return True
 
 
 class HomeMode(PoseMode):
