@@ -446,14 +446,14 @@ class Controller:
     @property
     def rate_change(self) -> float:
         """rad/s²: how fast the rate mode changes its rates (half the lowest acceleration limit)."""
-        return 0.5 * float(np.min(self.filter.amax))
+        return 0.5 * min(self.filter.amax.tolist())
 
     def move_duration(self, angle: float, shortest: float = 0.5) -> float:
         """s: the shortest min-jerk move of ``angle`` (rad) whose peak rate (1.875 θ/T),
         acceleration (5.774 θ/T²) and jerk (60 θ/T³) stay within every joint's limits
         (a joint turns about as far as the camera near the zero pose), at least ``shortest``."""
         f = self.filter
-        vmax, amax, jmax = float(np.min(f.vmax)), float(np.min(f.amax)), float(np.min(f.jmax))
+        vmax, amax, jmax = min(f.vmax.tolist()), min(f.amax.tolist()), min(f.jmax.tolist())
         return max(shortest, 1.875 * angle / vmax, math.sqrt(5.774 * angle / amax), (60.0 * angle / jmax) ** (1 / 3))
 
     def stopping_time(self, rates) -> float:
@@ -461,7 +461,7 @@ class Controller:
         (rad/s) with its acceleration and jerk limits (used to brake ahead of a limit)."""
         speed = max(abs(r) for r in rates)
         f = self.filter
-        amax, jmax = float(np.min(f.amax)), float(np.min(f.jmax))
+        amax, jmax = min(f.amax.tolist()), min(f.jmax.tolist())
         return speed / amax + amax / jmax + 2.0 * self.dt
 
     def plan_approach(self, start, goal, goal_rates, goal_accels) -> list:
