@@ -70,8 +70,11 @@ class FastPaths:
             if q.shape != (4,) or q.dtype is not _F64:
                 return None
             x, y, z, w = q.tolist()
-        elif (kind is tuple or kind is list) and len(q) == 4 and all(isinstance(v, float) for v in q):
-            x, y, z, w = (float(v) for v in q)  # numpy float64 scalars too (a product with an array's items)
+        elif (kind is tuple or kind is list) and len(q) == 4:
+            x, y, z, w = q
+            if not (isinstance(x, float) and isinstance(y, float) and isinstance(z, float) and isinstance(w, float)):
+                return None
+            x, y, z, w = float(x), float(y), float(z), float(w)  # numpy float64 scalars too
         else:
             return None
         if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):
