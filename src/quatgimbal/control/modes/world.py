@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from ... import quaternion as quat
+from ..fastmath import qmul
 from .base import AxisFollower, Mode, Target, Tick, aim_rotation, from_zyx, wrap, zyx, zyx_omega
 
 ZERO3 = np.zeros(3)
@@ -181,7 +182,7 @@ class LookAtMode(Mode):
     def update(self, tick: Tick) -> Target:
         x, y, z = self.point.tolist()
         yaw, pitch = math.atan2(y, x), math.atan2(-z, math.hypot(x, y))
-        return Target(q=quat.multiply(from_zyx(yaw, pitch, 0.0), self._aim), omega=ZERO3, frame=self.frame)
+        return Target(q=qmul(from_zyx(yaw, pitch, 0.0), self._aim), omega=ZERO3, frame=self.frame)
 
     def describe(self) -> dict:
         return {"mode": self.name, "point_m": self.point.tolist(), "frame": self.frame}
