@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import ConfigError, QuatgimbalError, ReachabilityError
 from ..gimbal import Gimbal
 from .modes.base import Mode, Target, Tick
-from .fastmath import joint_rates3, qconj, qmul, qrot
+from .fastmath import floats, joint_rates3, qconj, qmul, qrot
 from .setpoint import SetpointFilter
 from .stopping import Terminated, apply_policy, save_traceback, signals_as_exceptions, signals_deferred
 from .summary import RunResult, TrackingError, jsonable_report, run_summary
@@ -147,6 +147,7 @@ class Controller:
         self.elapsed = 0.0
         self._started = False
         self._goal_rates = None
+        self._zeros = [0.0] * n  # rates or accelerations at rest (shared: never changed)
 
     # ------------------------------------------------------------------ commands
     @property
@@ -308,31 +309,31 @@ class Controller:
 
     def _tick(self, record) -> bool:
         """One tick; True when the active mode ended the run."""
-        gimbal, chain = self.gimbal, self.chain
+        gimbal = self.gimbal
         self._apply_commands()
         if self.base_motion is not None:
             q_v, w_v = self.base_motion.at(self.elapsed)
             gimbal.set_base_orientation(q_v, w_v)
         tick = self._observe()
-        state, mode = tick.state, self.mode
+        mode = self.mode
         target = mode.update(tick)
         cmd, rates = self._setpoint(target, tick)
         gimbal.command(cmd, rates)
-        self._record(record, tick, target, cmd, rates, state, mode)
+        self._record(record, tick, target, cmd, rates, tick.state, mode)
         return mode.ends_run and mode.done
 
     def _observe(self) -> Tick:
         """Read the joints and the attitude; start the active mode if it is new."""
-        chain = self.chain
         state = self.gimbal.read()
         if self.attitude is not None:
             base_q, base_gyro = self.attitude()
         else:
             base_q, base_gyro = None, None
         setpoint = self.filter.position
-        camera = chain.forward(setpoint)
-        if base_q is not None:
-            camera = qmul(base_q, camera)
+        if base_q is not None:  # in the world: (x, y, z, w) plain floats
+            camera = qmul(base_q, self.chain.forward_floats(setpoint))
+        else:
+            camera = self.chain.forward(setpoint)
         tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, setpoint, camera, self)
         self._last_tick = tick
         mode = self.mode
@@ -342,6 +343,8 @@ class Controller:
         return tick
 
     def _apply_commands(self) -> None:
+        if not (self._pending or self._schedule):  # most ticks: nothing to apply, no lock taken
+            return
         with self._lock:
             due = [m for t, m in self._schedule if t <= self.elapsed + 1e-9]
             if due:
@@ -379,11 +382,14 @@ class Controller:
             p, v, _ = f.step(target.joints, target.rates, synchronize=target.synchronize, max_rate=target.max_rate)
         else:
             goal, goal_rates = self.solve(target.q, target.omega, target.frame, tick)
-            if goal_rates is None:
-                goal_rates = np.zeros(self.chain.n)
+            goal_rates = self._zeros if goal_rates is None else floats(goal_rates)
             # the target's acceleration from its rate's change (zero at a mode's first tick)
             previous, self._goal_rates = self._goal_rates, goal_rates
-            accels = (goal_rates - previous) * self.rate_hz if previous is not None else np.zeros(self.chain.n)
+            if previous is None:
+                accels = self._zeros
+            else:
+                rate_hz = self.rate_hz
+                accels = [(r - r0) * rate_hz for r, r0 in zip(goal_rates, previous)]
             p, v, _ = f.track(goal, goal_rates, accels)
         self.filter_finished = f.finished
         if f.clamped:
@@ -393,16 +399,20 @@ class Controller:
         return p, v  # lists of floats: the backends and the record take them as they are
 
     def to_base(self, q, omega, frame: str, tick: Tick):
-        """An orientation and rate in ``frame`` as the camera's in the base frame."""
+        """An orientation and rate in ``frame`` as the camera's in the base frame (from the
+        world: tuples of plain floats, (x, y, z, w) and rad/s; in the base: as they are)."""
         if frame == "base":
             return q, omega
         inv = qconj(tick.base_q)
         q_rel = qmul(inv, q)
-        w_rel = None if omega is None else np.subtract(qrot(inv, omega), tick.base_gyro)
-        return q_rel, w_rel
+        if omega is None:
+            return q_rel, None
+        (wx, wy, wz), (gx, gy, gz) = qrot(inv, omega), floats(tick.base_gyro)
+        return q_rel, (wx - gx, wy - gy, wz - gz)
 
     def solve(self, q, omega, frame: str, tick: Tick):
-        """Joint target (rad) and rates (rad/s) for the camera at ``q`` turning at ``omega``."""
+        """Joint target (rad, an array) and rates (rad/s, a sequence; None without
+        ``omega``) for the camera at ``q`` turning at ``omega``."""
         chain = self.chain
         q_rel, w_rel = self.to_base(q, omega, frame, tick)
         q_rel = np.array(q_rel, dtype=float)  # the chain's single-pose fast path takes a float64 array
@@ -414,10 +424,10 @@ class Controller:
             angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
         if w_rel is None:
             return angles, None
-        w_rel = np.asarray(w_rel, dtype=float)
-        rates = joint_rates3(self._axes, angles.tolist(), w_rel.tolist(), JOINT_RATES_MIN_DET) if chain.n == 3 else None
+        w_rel = floats(w_rel)
+        rates = joint_rates3(self._axes, angles.tolist(), w_rel, JOINT_RATES_MIN_DET) if chain.n == 3 else None
         if rates is None:  # a pan-tilt, or near gimbal lock: damped least squares
-            rates = chain.joint_rates(angles, w_rel, least_squares=True)
+            rates = chain.joint_rates(angles, np.asarray(w_rel, dtype=float), least_squares=True)
         return angles, rates
 
     def limit_in_the_way(self, q, frame: str) -> str | None:
@@ -436,14 +446,14 @@ class Controller:
     @property
     def rate_change(self) -> float:
         """rad/s²: how fast the rate mode changes its rates (half the lowest acceleration limit)."""
-        return 0.5 * float(np.min(self.filter.amax))
+        return 0.5 * min(self.filter.amax.tolist())
 
     def move_duration(self, angle: float, shortest: float = 0.5) -> float:
         """s: the shortest min-jerk move of ``angle`` (rad) whose peak rate (1.875 θ/T),
         acceleration (5.774 θ/T²) and jerk (60 θ/T³) stay within every joint's limits
         (a joint turns about as far as the camera near the zero pose), at least ``shortest``."""
         f = self.filter
-        vmax, amax, jmax = float(np.min(f.vmax)), float(np.min(f.amax)), float(np.min(f.jmax))
+        vmax, amax, jmax = min(f.vmax.tolist()), min(f.amax.tolist()), min(f.jmax.tolist())
         return max(shortest, 1.875 * angle / vmax, math.sqrt(5.774 * angle / amax), (60.0 * angle / jmax) ** (1 / 3))
 
     def stopping_time(self, rates) -> float:
@@ -451,7 +461,7 @@ class Controller:
         (rad/s) with its acceleration and jerk limits (used to brake ahead of a limit)."""
         speed = max(abs(r) for r in rates)
         f = self.filter
-        amax, jmax = float(np.min(f.amax)), float(np.min(f.jmax))
+        amax, jmax = min(f.amax.tolist()), min(f.jmax.tolist())
         return speed / amax + amax / jmax + 2.0 * self.dt
 
     def plan_approach(self, start, goal, goal_rates, goal_accels) -> list:
@@ -482,18 +492,14 @@ class Controller:
     _last_tick = None
 
     def _record(self, record, tick: Tick, target: Target, cmd, rates, state, mode) -> None:
-        chain = self.chain
-        base_q = tick.base_q if tick.base_q is not None else _IDENTITY
-        if target.record_q is not None:
-            target_q = target.record_q
-            if target.record_frame == "base" and tick.base_q is not None:
-                target_q = qmul(base_q, target_q)
-        elif target.q is not None:
-            target_q = target.q if target.frame == "world" or tick.base_q is None else qmul(base_q, target.q)
-        else:
-            target_q = qmul(base_q, chain.forward(np.asarray(target.joints, float)))
-        meas_q = chain.forward(state.positions)
-        if tick.base_q is not None:
+        """The tick's row in the record and the observers' TickData (without either: nothing)."""
+        if record is None and not self.observers:
+            return
+        world = tick.base_q is not None
+        base_q = tick.base_q if world else _IDENTITY
+        target_q = self._asked_q(target, base_q, world)
+        meas_q = self.chain.forward_floats(state.positions)
+        if world:
             meas_q = qmul(base_q, meas_q)
         t = self.elapsed - self._origin_shift
         if record is not None:
@@ -506,6 +512,16 @@ class Controller:
                             np.asarray(meas_q, float), np.asarray(base_q, float), target.status)
             for observer in self.observers:
                 observer(data)
+
+    def _asked_q(self, target: Target, base_q, world: bool):
+        """The camera orientation ``target`` asks for (x, y, z, w) in the world (the record's
+        ``target_q``); ``base_q`` the base attitude (identity without one, ``world`` False)."""
+        if target.record_q is not None:
+            q = target.record_q
+            return qmul(base_q, q) if world and target.record_frame == "base" else q
+        if target.q is not None:
+            return qmul(base_q, target.q) if world and target.frame != "world" else target.q
+        return qmul(base_q, self.chain.forward_floats(np.asarray(target.joints, float)))
 
     def _time_scaling(self) -> dict:
         """The time-scaling report of the last planned trajectory (empty without one)."""
@@ -535,7 +551,7 @@ class Controller:
 
 
 
-_IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 def _imu_attitude(gimbal):

@@ -31,6 +31,15 @@ class FastPaths:
                           w * bz + x * by - y * bx + z * bw, w * bw - x * bx - y * by - z * bz)
         return x, y, z, w
 
+    def forward_floats(self, angles) -> tuple:
+        """forward() of one pose (``angles`` (n,) rad) as a tuple (x, y, z, w) of plain
+        floats: the same bits, without building an array (the control loop's hot path)."""
+        if type(angles) is np.ndarray and angles.shape == (self.n,) and angles.dtype is _F64:
+            thetas = angles.tolist()
+            if math.isfinite(sum(thetas)):
+                return self._forward_single(thetas)
+        return tuple(self.forward(angles).tolist())  # validated (and explained) by forward
+
     def _fast_near(self, near):
         if near is None:
             return self._zero
@@ -46,8 +55,10 @@ class FastPaths:
         best = choose_one(cands, near, self._lo_list, self._hi_list)
         if best is None:
             return None
-        if max_jump is not None and max(abs(b - v) for b, v in zip(best, near)) > max_jump:
-            return None  # maybe a forced jump: the batch path decides and explains
+        if max_jump is not None:
+            for b, v in zip(best, near):
+                if abs(b - v) > max_jump:
+                    return None  # maybe a forced jump: the batch path decides and explains
         return np.array(best)
 
     def _fast_inverse(self, q, near, max_jump):
@@ -59,8 +70,11 @@ class FastPaths:
             if q.shape != (4,) or q.dtype is not _F64:
                 return None
             x, y, z, w = q.tolist()
-        elif (kind is tuple or kind is list) and len(q) == 4 and all(isinstance(v, float) for v in q):
-            x, y, z, w = (float(v) for v in q)  # numpy float64 scalars too (a product with an array's items)
+        elif (kind is tuple or kind is list) and len(q) == 4:
+            x, y, z, w = q
+            if not (isinstance(x, float) and isinstance(y, float) and isinstance(z, float) and isinstance(w, float)):
+                return None
+            x, y, z, w = float(x), float(y), float(z), float(w)  # numpy float64 scalars too
         else:
             return None
         if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):
