@@ -69,3 +69,32 @@ def test_a_servo_fault_in_a_live_mode_applies_the_fault_policy(tmp_path):
         assert wait_for(lambda: torques(emu) == [0, 0, 0])
     assert controller.result.stopped_by.startswith("error: ServoFault: pitch (ID 3): overload")
     assert controller.result.ticks >= 25
+
+
+def test_a_switch_to_a_planned_move_is_planned_beside_the_loop(tmp_path):
+    """On real servos time runs on while the loop plans: a trajectory mode's planning
+    (tens of ms for a joint trajectory) is done beside the loop while the previous mode
+    keeps commanding, so the servos never wait for the plan holding a stale goal, and the
+    move then starts from where the gimbal is."""
+    cfg = dxl_config(XM430)
+    ticks = []
+    with opened(cfg) as (emu, gimbal):
+        assert gimbal.wall_clock
+        controller = Controller(gimbal, cfg, RATE, out=tmp_path / "run", observers=[ticks.append])
+        controller.schedule(0.0, RateMode((math.radians(30.0), 0.0, 0.0), timeout_s=5.0, frame="base"))
+        controller.schedule(1.0, TrajectoryMode(move_plan(from_zyx(math.radians(-10.0), math.radians(20.0), 0.0))))
+        result = controller.run_for(4.0)
+    assert result.stopped_by == "end"
+    elapsed = np.array([d.elapsed for d in ticks])
+    modes = [d.mode for d in ticks]
+    first_due = int(np.searchsorted(elapsed, 1.0 - 1e-9))
+    assert modes[first_due] == "rate"  # the tick the move was due at still ran the stick
+    started = [m["elapsed_s"] for m in result.modes if m["mode"] == "trajectory"]
+    assert len(started) == 1 and started[0] > elapsed[first_due]
+    # no step in the commands beyond what the rate limit allows over the time that passed
+    cmd = np.array([d.command for d in ticks])
+    limit = np.array([j.max_rate for j in cfg.joints])
+    steps = np.abs(np.diff(cmd, axis=0)) / np.diff(elapsed)[:, None]
+    assert np.all(steps <= limit * 1.05 + 1e-9), np.degrees(steps.max(axis=0))
+    # and the move arrived
+    np.testing.assert_allclose(np.degrees(ticks[-1].command), [-10.0, 0.0, 20.0], atol=0.1)

@@ -28,6 +28,7 @@ is closed with ``summary.json``. The controller sees only the ``Gimbal`` interfa
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -147,6 +148,8 @@ class Controller:
         self.elapsed = 0.0
         self._started = False
         self._goal_rates = None
+        self._preparing: _Preparation | None = None
+        self._clock_running = False
         self._zeros = [0.0] * n  # rates or accelerations at rest (shared: never changed)
 
     # ------------------------------------------------------------------ commands
@@ -251,6 +254,7 @@ class Controller:
                 self._observe()
                 gimbal.torque(True)
                 start = gimbal.now()
+                self._clock_running = True  # from now on a slow mode start is planned beside the loop
                 i = 0
                 while True:
                     tick_time = start + i * self.dt
@@ -284,6 +288,10 @@ class Controller:
                 fault = exc
                 traceback_path = None if isinstance(exc, QuatgimbalError) else save_traceback(exc, self.out)
             finally:
+                if self._preparing is not None:  # asked for, still planning when the run ended: logged
+                    self._modes.append(self._preparing.mode)
+                    self._mode_starts.append(self.elapsed)
+                    self._preparing = None
                 with signals_deferred():
                     policy = self.on_fault if isinstance(fault, Exception) else self.on_exit
                     stop_errors = apply_policy(gimbal, policy, fault if isinstance(fault, Exception) else None)
@@ -343,6 +351,10 @@ class Controller:
         return tick
 
     def _apply_commands(self) -> None:
+        preparing = self._preparing
+        if preparing is not None and preparing.finished:
+            self._preparing = None
+            self._activate(preparing.result())  # raises what the planning raised: a fault, as at a start
         if not (self._pending or self._schedule):  # most ticks: nothing to apply, no lock taken
             return
         with self._lock:
@@ -351,13 +363,28 @@ class Controller:
                 self._schedule = self._schedule[len(due):]
             pending = due + self._pending
             self._pending = []
-        for mode in pending:  # only the last one runs; the others are logged as skipped
-            self._previous = self.mode
-            self.mode = mode
-            mode._started = False
-            self._modes.append(mode)
+        if not pending:
+            return
+        if self._preparing is not None:  # a newer command replaces a plan in progress
+            pending.insert(0, self._preparing.mode)
+            self._preparing = None
+        *skipped, mode = pending
+        for old in skipped:  # only the last one runs; the others are logged as skipped
+            self._modes.append(old)
             self._mode_starts.append(self.elapsed)
-            self.on_track = False
+        if mode.plans_ahead and self._clock_running and self.gimbal.wall_clock:
+            self._preparing = _Preparation(mode, self, self.filter.position)
+        else:
+            self._activate(mode)
+
+    def _activate(self, mode: Mode) -> None:
+        """``mode`` is the active one from this tick on (it starts in :meth:`_observe`)."""
+        self._previous = self.mode
+        self.mode = mode
+        mode._started = False
+        self._modes.append(mode)
+        self._mode_starts.append(self.elapsed)
+        self.on_track = False
 
     _previous = None
 
@@ -560,3 +587,39 @@ def _imu_attitude(gimbal):
         return imu.q, imu.gyro
 
     return attitude
+
+
+class _Preparation:
+    """A mode's :meth:`~.modes.base.Mode.prepare` running in a thread beside the loop (a
+    wall-clock gimbal holds its last goal while the loop does anything slow; the previous
+    mode keeps commanding meanwhile). Python switches threads every 5 ms by default: while
+    the plan runs the interval is lowered to 0.5 ms, so the loop's ticks wait less for it."""
+
+    SWITCH_INTERVAL = 0.0005
+
+    def __init__(self, mode: Mode, controller: "Controller", start):
+        self.mode, self._error = mode, None
+        self._interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._interval, self.SWITCH_INTERVAL))
+        self._thread = threading.Thread(target=self._run, args=(controller, np.array(start, float)),
+                                        name=f"prepare {mode.name}", daemon=True)
+        self._thread.start()
+
+    def _run(self, controller, start) -> None:
+        try:
+            self.mode.prepare(controller, start)
+        except BaseException as exc:  # handed to the loop, which raises it as a fault
+            self._error = exc
+        finally:
+            sys.setswitchinterval(self._interval)
+
+    @property
+    def finished(self) -> bool:
+        return not self._thread.is_alive()
+
+    def result(self) -> Mode:
+        """The prepared mode; raises what its preparation raised."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self.mode
