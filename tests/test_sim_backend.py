@@ -272,3 +272,27 @@ def test_i_gain_removes_the_static_error_of_an_unbalanced_payload():
             errors.append(abs(g.read().extra["true_positions"][2]) / RAD_PER_TICK)
     assert errors[0] > 3.0  # P only: gravity torque / kp, ~4.7 ticks
     assert errors[1] < 0.5
+
+
+def test_base_angles_in_plain_floats_match_the_quaternion_module_bit_for_bit():
+    """set_base_orientation's own Z-Y-X conversion: the same floats as
+    quat.to_euler(quat.normalize(q), "ZYX"), non-unit, near the lock and at it included."""
+    import warnings
+
+    from quatgimbal.sim.backend import _zyx_angles
+
+    rng = np.random.default_rng(3)
+    qs = list(rng.normal(size=(2000, 4)) * rng.choice([1e-4, 1.0, 1e4], size=(2000, 1)))
+    for pitch in (math.pi / 2, math.pi / 2 - 1e-8, math.pi / 2 - 3e-7, math.pi / 2 - 2e-6, -math.pi / 2 + 1e-7, 0.0):
+        for yaw, roll in ((0.0, 0.0), (3.0, -3.0), (math.pi, math.pi), (-1.0, 2.5)):
+            qs.append(quat.from_euler("ZYX", [yaw, pitch, roll]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the gimbal-lock warning of the rows at the lock
+        for q in qs:
+            expected = quat.to_euler(quat.normalize(q), "ZYX").tolist()
+            for given in (q, q.tolist(), tuple(q.tolist())):
+                assert list(_zyx_angles(given)) == expected
+                assert [math.copysign(1.0, a) for a in _zyx_angles(given)] == [math.copysign(1.0, a) for a in expected]
+    for bad in ([0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [math.nan, 0.0, 0.0, 1.0]):
+        with pytest.raises(ValueError):
+            _zyx_angles(bad)

@@ -36,6 +36,58 @@ _LIMIT_TOLERANCE = 0.5 * RAD_PER_TICK
 _REALTIME_CHUNK = 0.005  # s of simulation between wall-clock checks when paced
 _REALTIME_RESYNC = 0.1  # s behind the wall clock after which pacing restarts from now
 _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
+_NO_RATES = (0.0, 0.0, 0.0)  # rad/s: a base holding still
+# pitch (rad) within this of ±90° is left to quat.to_euler: its gimbal-lock rule and warning
+_NEAR_LOCK = 1e-6
+
+
+def _floats(v, n: int) -> list[float] | None:
+    """``v`` as ``n`` Python floats when it is a flat list or tuple of ``n`` numbers, or a
+    float64 array of shape (n,); None otherwise (the caller's numpy path decides)."""
+    if type(v) is np.ndarray:
+        return v.tolist() if v.shape == (n,) and v.dtype == np.float64 else None
+    if type(v) in (list, tuple) and len(v) == n:
+        try:
+            return [float(c) for c in v]
+        except (TypeError, ValueError, OverflowError):
+            return None
+    return None
+
+
+def _vector3(v) -> list[float]:
+    """A 3-vector (anything numpy reads as 3 numbers) as three Python floats."""
+    c = _floats(v, 3)
+    return c if c is not None else np.asarray(v, dtype=np.float64).reshape(3).tolist()
+
+
+def _wrap(angle: float) -> float:
+    """Into [−π, π] by one turn, as quat.to_euler does."""
+    if angle < -math.pi:
+        return angle + 2.0 * math.pi
+    if angle > math.pi:
+        return angle - 2.0 * math.pi
+    return angle
+
+
+def _zyx_angles(q) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) in rad: the Z-Y-X Euler angles of the orientation ``q`` (x, y, z,
+    w, any nonzero norm), bit for bit ``quat.to_euler(quat.normalize(q), "ZYX")``, in plain
+    floats (numpy costs microseconds on one quaternion). Near the lock and for anything
+    unusual (zero norm, NaN, a batch) the quaternion module itself answers (or raises)."""
+    f = _floats(q, 4)
+    if f is not None:
+        x, y, z, w = f
+        n2 = x * x + y * y + z * z + w * w
+        if 1e-12 < n2 < 1e12:
+            k = 1.0 / math.sqrt(n2)
+            x, y, z, w = x * k, y * k, z * k, w * k
+            # quat.to_euler's method for intrinsic Z-Y-X (the axes x, y, z; sign +1)
+            a, b, c, d = w - y, x + z, y + w, z - x
+            middle = 2.0 * math.atan2(math.hypot(c, d), math.hypot(a, b))
+            if _NEAR_LOCK < middle < math.pi - _NEAR_LOCK:
+                half_sum, half_diff = math.atan2(b, a), math.atan2(d, c)
+                return _wrap(half_sum + half_diff), middle - 0.5 * math.pi, _wrap(half_sum - half_diff)
+    return tuple(quat.to_euler(quat.normalize(np.asarray(q, dtype=np.float64)), "ZYX").tolist())
 
 
 class SimGimbal(Gimbal):
@@ -109,12 +161,15 @@ class SimGimbal(Gimbal):
         self._integrating = any(s.integrating for s in self._servos)
         # joints with a Stribeck term: their frictionloss follows the velocity every step
         self._stribeck = [j for j in joints if j.stribeck > 0.0]
-        # the vehicle hinges: target angles and rates since _base_t
-        self._base = self._gm.base_joints
-        self._base_angles = np.zeros(3)
-        self._base_rates = np.zeros(3)
+        # the vehicle hinges: target angles and rates since _base_t (rad, rad/s, Z-Y-X)
+        self._base_angles = (0.0, 0.0, 0.0)
+        self._base_rates = _NO_RATES
         self._base_t = 0.0
         self._base_moving = False
+        # per hinge (actuator id, kv/kp in s), and (actuator id, angle, rate, kv/kp·rate):
+        # ctrl = angle + rate·(t − _base_t) + kv/kp·rate
+        self._base_leads = tuple((b.actuator_id, b.kv / b.kp) for b in self._gm.base_joints)
+        self._base_targets = tuple((aid, 0.0, 0.0, 0.0) for aid, _ in self._base_leads)
 
         self._write_servo_targets(0.0)
         self._write_base_targets(0.0)
@@ -346,27 +401,31 @@ class SimGimbal(Gimbal):
         At ±90° pitch the base hinges lock: a nonzero ``omega`` there raises SingularityError.
         """
         self._check_open()
-        q = quat.normalize(np.asarray(q, dtype=np.float64))
-        yaw, pitch, roll = quat.to_euler(q, "ZYX").tolist()
+        yaw, pitch, roll = _zyx_angles(q)
         previous = self._base_angles
         yaw = previous[0] + math.remainder(yaw - previous[0], 2.0 * math.pi)
         roll = previous[2] + math.remainder(roll - previous[2], 2.0 * math.pi)
-        rates = np.zeros(3)
+        rates = _NO_RATES
         if omega is not None:
-            wx, wy, wz = np.asarray(omega, dtype=np.float64).reshape(3).tolist()
+            wx, wy, wz = _vector3(omega)
             cp = math.cos(pitch)
             if abs(cp) < 1e-6 and (wx or wy or wz):
                 raise SingularityError(f"set_base_orientation: pitch {math.degrees(pitch):.4f}° is at the "
                                        f"base hinges' gimbal lock; no Z-Y-X rates exist for omega {[wx, wy, wz]}")
             sr, cr = math.sin(roll), math.cos(roll)
             yaw_rate = (sr * wy + cr * wz) / cp
-            rates[:] = (yaw_rate, cr * wy - sr * wz, wx + math.sin(pitch) * yaw_rate)
+            rates = (yaw_rate, cr * wy - sr * wz, wx + math.sin(pitch) * yaw_rate)
         t = self._steps * self._dt
-        self._base_angles = np.array([yaw, pitch, roll])
+        self._base_angles = angles = (yaw, pitch, roll)
         self._base_rates = rates
         self._base_t = t
-        self._base_moving = bool(np.any(rates != 0.0))
+        self._base_targets = tuple((aid, angle, rate, lead * rate)
+                                   for (aid, lead), angle, rate in zip(self._base_leads, angles, rates))
         self._write_base_targets(t)
+        moving = rates != _NO_RATES  # NaN counts as moving, as any(rate != 0) would
+        if moving and self._base_moving:
+            return  # the schedule stays: a moving base already updates every step
+        self._base_moving = moving
         self._refresh_schedule()
 
     def base_orientation(self) -> np.ndarray:
@@ -441,10 +500,12 @@ class SimGimbal(Gimbal):
             ctrl[aid] = sign * (servo.drive_target(t) - zero)
 
     def _write_base_targets(self, t: float) -> None:
+        """The base hinges' set points at ``t`` (s): the ramp from ``_base_t``, the kv/kp
+        lead making the actuator's damping pull toward the rate."""
         ctrl = self._ctrl
         dt = t - self._base_t
-        for b, angle, rate in zip(self._base, self._base_angles.tolist(), self._base_rates.tolist()):
-            ctrl[b.actuator_id] = angle + rate * dt + (b.kv / b.kp) * rate
+        for aid, angle, rate, lead in self._base_targets:
+            ctrl[aid] = angle + rate * dt + lead
 
     def _refresh_schedule(self) -> None:
         """When the set points next need per-step updates (``_busy_until``) and when the
