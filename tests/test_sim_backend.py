@@ -296,3 +296,16 @@ def test_base_angles_in_plain_floats_match_the_quaternion_module_bit_for_bit():
     for bad in ([0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [math.nan, 0.0, 0.0, 1.0]):
         with pytest.raises(ValueError):
             _zyx_angles(bad)
+
+
+def test_read_rounds_like_numpy_rint_bit_for_bit():
+    """read()'s plain-float quantization: np.rint's ties to even and signed zeros."""
+    from quatgimbal.sim.backend import _rint
+
+    rng = np.random.default_rng(4)
+    values = np.concatenate([rng.uniform(-5000.0, 5000.0, 5000), rng.normal(0.0, 0.3, 2000),
+                             np.arange(-6.0, 6.5, 0.5), [0.0, -0.0, 1e-300, -1e-300, 2.0 ** 53 + 2.0, -2.0 ** 60,
+                                                         math.inf, -math.inf]])
+    got = np.array([_rint(float(x)) for x in values])
+    assert got.tobytes() == np.rint(values).tobytes()
+    assert math.isnan(_rint(math.nan))

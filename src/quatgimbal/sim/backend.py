@@ -28,7 +28,7 @@ from .. import quaternion as quat
 from ..errors import BackendError, ReachabilityError, SingularityError
 from ..gimbal import BaseImu, Gimbal, JointState
 from ..servo import RAD_PER_TICK, TICKS_PER_RAD, VELOCITY_UNIT, ServoModel
-from .model import GimbalModel, angle_limits, import_mujoco, load_model, xyzw_from_mujoco
+from .model import GimbalModel, angle_limits, import_mujoco, load_model
 
 # rad: half a tick. read() at a limit can report the tick just beyond it; commanding what
 # was read must work, so a goal within half a tick of a limit counts as at the limit.
@@ -39,6 +39,24 @@ _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
 _NO_RATES = (0.0, 0.0, 0.0)  # rad/s: a base holding still
 # pitch (rad) within this of ±90° is left to quat.to_euler: its gimbal-lock rule and warning
 _NEAR_LOCK = 1e-6
+
+
+_PER_VELOCITY_UNIT = 1.0 / VELOCITY_UNIT  # (rad/s)⁻¹: rad/s -> 0.229 rev/min steps
+
+
+def _rint(x: float) -> float:
+    """``np.rint`` of one float: the nearest whole number, ties to even, keeping the sign
+    of a zero (−0.4 -> −0.0) and passing inf and NaN through."""
+    if not math.isfinite(x):
+        return x
+    r = float(round(x))
+    return r if r else math.copysign(0.0, x)
+
+
+def _xyzw_index(wxyz: slice) -> np.ndarray:
+    """Indices that read a MuJoCo (w, x, y, z) quaternion at ``wxyz`` of sensordata as a
+    fresh (x, y, z, w) array in one step (the values ``model.xyzw_from_mujoco`` gives)."""
+    return np.array([wxyz.start + 1, wxyz.start + 2, wxyz.start + 3, wxyz.start])
 
 
 def _floats(v, n: int) -> list[float] | None:
@@ -128,10 +146,9 @@ class SimGimbal(Gimbal):
         self._qadr = np.array([j.qpos_adr for j in joints])
         self._dadr = np.array([j.dof_adr for j in joints])
         self._aid = np.array([j.actuator_id for j in joints])
-        self._zero = np.array([j.zero_offset_ticks for j in joints], dtype=np.float64)
-        self._dir = np.array([j.direction for j in joints], dtype=np.float64)
-        self._tick_scale = self._dir * TICKS_PER_RAD  # rad -> ticks, joint to servo
-        self._rad_scale = self._dir * RAD_PER_TICK  # ticks -> rad, servo to joint
+        # (zero ticks, rad -> ticks joint to servo, ticks -> rad servo to joint) for read()
+        self._read_map = [(float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD, j.direction * RAD_PER_TICK)
+                          for j in joints]
         # (lo, hi, zero ticks, direction·ticks/rad) for the command path, as Python floats
         self._goal_map = [(j.limits[0], j.limits[1], float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD)
                           for j in joints]
@@ -141,9 +158,12 @@ class SimGimbal(Gimbal):
         self._torque_on = True
         self._joint_torque = [True] * n
         self._status = ("ok",) * n
-        self._s_payload = self._gm.sensors["payload_quat"]
-        self._s_payload_base = self._gm.sensors["payload_quat_in_base"]
-        self._s_payload_gyro = self._gm.sensors["payload_gyro"]
+        sensors = self._gm.sensors
+        self._payload_xyzw = _xyzw_index(sensors["payload_quat"])
+        self._payload_base_xyzw = _xyzw_index(sensors["payload_quat_in_base"])
+        self._s_payload_gyro = sensors["payload_gyro"]
+        self._base_xyzw = _xyzw_index(sensors["base_quat"])
+        self._s_base_gyro, self._s_base_accel = sensors["base_gyro"], sensors["base_accel"]
 
         start = np.zeros(n) if initial_positions is None else np.asarray(initial_positions, dtype=np.float64)
         if start.shape != (n,):
@@ -196,21 +216,20 @@ class SimGimbal(Gimbal):
         if self._closed:
             self._check_open()
         q = self._qpos[self._qadr]
-        v = self._qvel[self._dadr]
-        zero = self._zero
-        positions = (np.rint(q * self._tick_scale + zero) - zero) * self._rad_scale
-        velocities = np.rint(v * (1.0 / VELOCITY_UNIT)) * VELOCITY_UNIT
+        positions, velocities = [], []
+        for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, q.tolist(), self._qvel[self._dadr].tolist()):
+            positions.append((_rint(angle * to_ticks + zero) - zero) * to_rad)
+            velocities.append(_rint(rate * _PER_VELOCITY_UNIT) * VELOCITY_UNIT)
         return JointState(
-            t=self._steps * self._dt, positions=positions, velocities=velocities,
+            t=self._steps * self._dt, positions=np.array(positions), velocities=np.array(velocities),
             effort=self._actuator_force[self._aid], temperature=self._nan.copy(), status=self._status,
-            truth_q=xyzw_from_mujoco(self._sensordata[self._s_payload]), extra={"true_positions": q})
+            truth_q=self._sensordata[self._payload_xyzw], extra={"true_positions": q})
 
     def payload_orientation(self, in_base: bool = False) -> np.ndarray:
         """The payload's true orientation (x, y, z, w) in the world, or relative to the
         base with ``in_base`` (they differ only when the base moves)."""
         self._check_open()
-        s = self._s_payload_base if in_base else self._s_payload
-        return xyzw_from_mujoco(self._sensordata[s])
+        return self._sensordata[self._payload_base_xyzw if in_base else self._payload_xyzw]
 
     def payload_gyro(self) -> np.ndarray:
         """The payload's angular velocity (rad/s) in the payload frame, as a gyro on it reads."""
@@ -431,14 +450,15 @@ class SimGimbal(Gimbal):
     def base_orientation(self) -> np.ndarray:
         """The base's orientation in the world (x, y, z, w), from its framequat sensor."""
         self._check_open()
-        return xyzw_from_mujoco(self._d.sensordata[self._gm.sensors["base_quat"]])
+        return self._sensordata[self._base_xyzw]
 
     def base_imu(self) -> BaseImu:
         """The base IMU: orientation, gyro (rad/s) and accelerometer (m/s²), base frame."""
-        self._check_open()
-        s, sd = self._gm.sensors, self._d.sensordata
-        return BaseImu(t=self.now(), q=xyzw_from_mujoco(sd[s["base_quat"]]),
-                       gyro=sd[s["base_gyro"]].copy(), accel=sd[s["base_accel"]].copy())
+        if self._closed:
+            self._check_open()
+        sd = self._sensordata
+        return BaseImu(t=self._steps * self._dt, q=sd[self._base_xyzw],
+                       gyro=sd[self._s_base_gyro].copy(), accel=sd[self._s_base_accel].copy())
 
     # ----------------------------------------------------------------- rendering, access
     def render_frame(self, width: int = 320, height: int = 240) -> np.ndarray:
