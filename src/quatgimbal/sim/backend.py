@@ -149,9 +149,9 @@ class SimGimbal(Gimbal):
         # (zero ticks, rad -> ticks joint to servo, ticks -> rad servo to joint) for read()
         self._read_map = [(float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD, j.direction * RAD_PER_TICK)
                           for j in joints]
-        # (lo, hi, zero ticks, direction·ticks/rad) for the command path, as Python floats
-        self._goal_map = [(j.limits[0], j.limits[1], float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD)
-                          for j in joints]
+        # (lo, hi with the half-tick tolerance, zero ticks, direction·ticks/rad) for command()
+        self._goal_map = [(j.limits[0] - _LIMIT_TOLERANCE, j.limits[1] + _LIMIT_TOLERANCE,
+                           float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD) for j in joints]
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._sensordata, self._actuator_force = d.sensordata, d.actuator_force
         self._nan = np.full(n, np.nan)
@@ -248,14 +248,16 @@ class SimGimbal(Gimbal):
                              f"got {positions!r}")
         if velocities is not None:
             vel = velocities.tolist() if type(velocities) is np.ndarray else list(velocities)
-            if len(vel) != len(self._servos) or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                        for v in vel):
-                raise ValueError(f"velocities: expected {len(self._servos)} finite joint rates, got {velocities!r}")
+            if len(vel) != len(self._servos):
+                self._bad_velocities(velocities)
+            for v in vel:
+                if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                    self._bad_velocities(velocities)
         t = self._steps * self._dt
         goals = []
         for (lo, hi, zero, scale), q in zip(self._goal_map, pos):
             q = float(q)
-            if not (lo - _LIMIT_TOLERANCE <= q <= hi + _LIMIT_TOLERANCE):
+            if not (lo <= q <= hi):
                 self._check_limits(np.asarray(pos, dtype=np.float64), "command")
             goals.append(round(zero + q * scale))
         busy = self._busy_until
@@ -497,6 +499,9 @@ class SimGimbal(Gimbal):
         if self._closed:
             raise BackendError(f"the simulated gimbal {self.config.name!r} is closed; open a new one")
 
+    def _bad_velocities(self, velocities) -> None:
+        raise ValueError(f"velocities: expected {len(self._servos)} finite joint rates, got {velocities!r}")
+
     def _check_limits(self, pos: np.ndarray, what: str) -> None:
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         ok = (pos >= lo - _LIMIT_TOLERANCE) & (pos <= hi + _LIMIT_TOLERANCE)
@@ -565,18 +570,19 @@ class SimGimbal(Gimbal):
                 self._steps = s + quiet
                 continue
             busy = min(end, max(s + 1, self._step_at(self._busy_until)))
-            write_base = self._base_moving
             integrate = self._integrating
             stribeck = self._stribeck
             ctrl, drive = self._ctrl, self._drive
+            base = self._base_targets if self._base_moving else ()
+            base_t = self._base_t
             for k in range(s, busy):
                 tk = k * dt
                 if integrate:
                     self._accumulate_errors(tk)
                 for servo, sign, zero, aid in drive:
                     ctrl[aid] = sign * (servo.drive_target(tk) - zero)
-                if write_base:
-                    self._write_base_targets(tk)
+                for aid, angle, rate, lead in base:  # _write_base_targets(tk), inlined
+                    ctrl[aid] = angle + rate * (tk - base_t) + lead
                 if stribeck:
                     self._write_stribeck_friction()
                 step2(m, d)
