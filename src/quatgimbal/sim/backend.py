@@ -152,7 +152,8 @@ class SimGimbal(Gimbal):
         # (lo, hi with the half-tick tolerance, zero ticks, direction·ticks/rad) for command()
         self._goal_map = [(j.limits[0] - _LIMIT_TOLERANCE, j.limits[1] + _LIMIT_TOLERANCE,
                            float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD) for j in joints]
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._ctrl = memoryview(d.ctrl)  # set points, item by item: a memoryview writes them fastest
         self._sensordata, self._actuator_force = d.sensordata, d.actuator_force
         self._nan = np.full(n, np.nan)
         self._torque_on = True
@@ -380,6 +381,10 @@ class SimGimbal(Gimbal):
         target = self._step_at(t)
         recording = self._recorder is not None
         paced = self.realtime or self._viewer is not None
+        if not (recording or paced):
+            if self._steps < target:
+                self._advance(target - self._steps)
+            return
         if recording and self._steps >= self._next_frame:
             self._capture_frame()
         while self._steps < target:
