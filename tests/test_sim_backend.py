@@ -283,7 +283,8 @@ def test_base_angles_in_plain_floats_match_the_quaternion_module_bit_for_bit():
 
     rng = np.random.default_rng(3)
     qs = list(rng.normal(size=(2000, 4)) * rng.choice([1e-4, 1.0, 1e4], size=(2000, 1)))
-    for pitch in (math.pi / 2, math.pi / 2 - 1e-8, math.pi / 2 - 3e-7, math.pi / 2 - 2e-6, -math.pi / 2 + 1e-7, 0.0):
+    lock = math.pi / 2
+    for pitch in (lock, lock - 1e-8, lock - 3e-7, lock - 2e-6, -lock + 1e-7, 0.0):
         for yaw, roll in ((0.0, 0.0), (3.0, -3.0), (math.pi, math.pi), (-1.0, 2.5)):
             qs.append(quat.from_euler("ZYX", [yaw, pitch, roll]))
     with warnings.catch_warnings():
@@ -291,8 +292,7 @@ def test_base_angles_in_plain_floats_match_the_quaternion_module_bit_for_bit():
         for q in qs:
             expected = quat.to_euler(quat.normalize(q), "ZYX").tolist()
             for given in (q, q.tolist(), tuple(q.tolist())):
-                assert list(_zyx_angles(given)) == expected
-                assert [math.copysign(1.0, a) for a in _zyx_angles(given)] == [math.copysign(1.0, a) for a in expected]
+                assert [a.hex() for a in _zyx_angles(given)] == [a.hex() for a in expected]
     for bad in ([0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [math.nan, 0.0, 0.0, 1.0]):
         with pytest.raises(ValueError):
             _zyx_angles(bad)
@@ -303,9 +303,36 @@ def test_read_rounds_like_numpy_rint_bit_for_bit():
     from quatgimbal.sim.backend import _rint
 
     rng = np.random.default_rng(4)
+    edges = [0.0, -0.0, 1e-300, -1e-300, 2.0 ** 53 + 2.0, -2.0 ** 60, math.inf, -math.inf]
     values = np.concatenate([rng.uniform(-5000.0, 5000.0, 5000), rng.normal(0.0, 0.3, 2000),
-                             np.arange(-6.0, 6.5, 0.5), [0.0, -0.0, 1e-300, -1e-300, 2.0 ** 53 + 2.0, -2.0 ** 60,
-                                                         math.inf, -math.inf]])
+                             np.arange(-6.0, 6.5, 0.5), edges])
     got = np.array([_rint(float(x)) for x in values])
     assert got.tobytes() == np.rint(values).tobytes()
     assert math.isnan(_rint(math.nan))
+
+
+def test_readings_are_the_numpy_formulas_bit_for_bit(gimbal):
+    """read() and base_imu() against the servo quantization and sensor layout written in
+    numpy, on a moving base with streamed goals (signed zeros included)."""
+    from quatgimbal.servo import TICKS_PER_RAD, VELOCITY_UNIT
+    from quatgimbal.sim.model import xyzw_from_mujoco
+
+    joints, sensors, data = gimbal.gimbal_model.joints, gimbal.gimbal_model.sensors, gimbal.data
+    zero = np.array([j.zero_offset_ticks for j in joints], dtype=np.float64)
+    direction = np.array([j.direction for j in joints], dtype=np.float64)
+    for k in range(200):
+        t = k * 0.002
+        gimbal.set_base_orientation(quat.from_euler("ZYX", [0.3 * math.sin(t), 0.1, -0.2 * t]),
+                                    omega=[0.1 * math.cos(3 * t), 0.0, -0.2])
+        gimbal.wait_until(t)
+        state, imu = gimbal.read(), gimbal.base_imu()
+        q = data.qpos[[j.qpos_adr for j in joints]]
+        v = data.qvel[[j.dof_adr for j in joints]]
+        positions = (np.rint(q * direction * TICKS_PER_RAD + zero) - zero) * (direction * RAD_PER_TICK)
+        velocities = np.rint(v * (1.0 / VELOCITY_UNIT)) * VELOCITY_UNIT
+        assert state.positions.tobytes() == positions.tobytes()
+        assert state.velocities.tobytes() == velocities.tobytes()
+        assert state.truth_q.tobytes() == xyzw_from_mujoco(data.sensordata[sensors["payload_quat"]]).tobytes()
+        assert imu.q.tobytes() == xyzw_from_mujoco(data.sensordata[sensors["base_quat"]]).tobytes()
+        assert imu.gyro.tobytes() == data.sensordata[sensors["base_gyro"]].tobytes()
+        gimbal.command(0.4 * np.sin([t, 2 * t, 3 * t]))

@@ -36,12 +36,10 @@ _LIMIT_TOLERANCE = 0.5 * RAD_PER_TICK
 _REALTIME_CHUNK = 0.005  # s of simulation between wall-clock checks when paced
 _REALTIME_RESYNC = 0.1  # s behind the wall clock after which pacing restarts from now
 _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
+_PER_VELOCITY_UNIT = 1.0 / VELOCITY_UNIT  # (rad/s)⁻¹: rad/s -> 0.229 rev/min steps
 _NO_RATES = (0.0, 0.0, 0.0)  # rad/s: a base holding still
 # pitch (rad) within this of ±90° is left to quat.to_euler: its gimbal-lock rule and warning
 _NEAR_LOCK = 1e-6
-
-
-_PER_VELOCITY_UNIT = 1.0 / VELOCITY_UNIT  # (rad/s)⁻¹: rad/s -> 0.229 rev/min steps
 
 
 def _rint(x: float) -> float:
@@ -182,13 +180,12 @@ class SimGimbal(Gimbal):
         self._integrating = any(s.integrating for s in self._servos)
         # joints with a Stribeck term: their frictionloss follows the velocity every step
         self._stribeck = [j for j in joints if j.stribeck > 0.0]
-        # the vehicle hinges: target angles and rates since _base_t (rad, rad/s, Z-Y-X)
+        # the vehicle hinges: target angles (rad, Z-Y-X) at _base_t (s), turning or not
         self._base_angles = (0.0, 0.0, 0.0)
-        self._base_rates = _NO_RATES
         self._base_t = 0.0
         self._base_moving = False
-        # per hinge (actuator id, kv/kp in s), and (actuator id, angle, rate, kv/kp·rate):
-        # ctrl = angle + rate·(t − _base_t) + kv/kp·rate
+        # per hinge (actuator id, kv/kp in s), and (actuator id, angle rad, rate rad/s,
+        # kv/kp·rate rad): ctrl = angle + rate·(t − _base_t) + kv/kp·rate
         self._base_leads = tuple((b.actuator_id, b.kv / b.kp) for b in self._gm.base_joints)
         self._base_targets = tuple((aid, 0.0, 0.0, 0.0) for aid, _ in self._base_leads)
 
@@ -218,7 +215,8 @@ class SimGimbal(Gimbal):
             self._check_open()
         q = self._qpos[self._qadr]
         positions, velocities = [], []
-        for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, q.tolist(), self._qvel[self._dadr].tolist()):
+        rates = self._qvel[self._dadr].tolist()
+        for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, q.tolist(), rates):
             positions.append((_rint(angle * to_ticks + zero) - zero) * to_rad)
             velocities.append(_rint(rate * _PER_VELOCITY_UNIT) * VELOCITY_UNIT)
         return JointState(
@@ -443,14 +441,13 @@ class SimGimbal(Gimbal):
             rates = (yaw_rate, cr * wy - sr * wz, wx + math.sin(pitch) * yaw_rate)
         t = self._steps * self._dt
         self._base_angles = angles = (yaw, pitch, roll)
-        self._base_rates = rates
         self._base_t = t
         self._base_targets = tuple((aid, angle, rate, lead * rate)
                                    for (aid, lead), angle, rate in zip(self._base_leads, angles, rates))
         self._write_base_targets(t)
         moving = rates != _NO_RATES  # NaN counts as moving, as any(rate != 0) would
         if moving and self._base_moving:
-            return  # the schedule stays: a moving base already updates every step
+            return  # the schedule stands: it already updates the set points every step
         self._base_moving = moving
         self._refresh_schedule()
 
