@@ -28,7 +28,7 @@ from .. import quaternion as quat
 from ..errors import BackendError, ReachabilityError, SingularityError
 from ..gimbal import BaseImu, Gimbal, JointState
 from ..servo import RAD_PER_TICK, TICKS_PER_RAD, VELOCITY_UNIT, ServoModel
-from .model import GimbalModel, angle_limits, import_mujoco, load_model, xyzw_from_mujoco
+from .model import GimbalModel, angle_limits, import_mujoco, load_model
 
 # rad: half a tick. read() at a limit can report the tick just beyond it; commanding what
 # was read must work, so a goal within half a tick of a limit counts as at the limit.
@@ -36,6 +36,74 @@ _LIMIT_TOLERANCE = 0.5 * RAD_PER_TICK
 _REALTIME_CHUNK = 0.005  # s of simulation between wall-clock checks when paced
 _REALTIME_RESYNC = 0.1  # s behind the wall clock after which pacing restarts from now
 _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
+_PER_VELOCITY_UNIT = 1.0 / VELOCITY_UNIT  # (rad/s)⁻¹: rad/s -> 0.229 rev/min steps
+_NO_RATES = (0.0, 0.0, 0.0)  # rad/s: a base holding still
+# pitch (rad) within this of ±90° is left to quat.to_euler: its gimbal-lock rule and warning
+_NEAR_LOCK = 1e-6
+
+
+def _rint(x: float) -> float:
+    """``np.rint`` of one float: the nearest whole number, ties to even, keeping the sign
+    of a zero (−0.4 -> −0.0) and passing inf and NaN through."""
+    if not math.isfinite(x):
+        return x
+    r = float(round(x))
+    return r if r else math.copysign(0.0, x)
+
+
+def _xyzw_index(wxyz: slice) -> np.ndarray:
+    """Indices that read a MuJoCo (w, x, y, z) quaternion at ``wxyz`` of sensordata as a
+    fresh (x, y, z, w) array in one step (the values ``model.xyzw_from_mujoco`` gives)."""
+    return np.array([wxyz.start + 1, wxyz.start + 2, wxyz.start + 3, wxyz.start])
+
+
+def _floats(v, n: int) -> list[float] | None:
+    """``v`` as ``n`` Python floats when it is a flat list or tuple of ``n`` numbers, or a
+    float64 array of shape (n,); None otherwise (the caller's numpy path decides)."""
+    if type(v) is np.ndarray:
+        return v.tolist() if v.shape == (n,) and v.dtype == np.float64 else None
+    if type(v) in (list, tuple) and len(v) == n:
+        try:
+            return [float(c) for c in v]
+        except (TypeError, ValueError, OverflowError):
+            return None
+    return None
+
+
+def _vector3(v) -> list[float]:
+    """A 3-vector (anything numpy reads as 3 numbers) as three Python floats."""
+    c = _floats(v, 3)
+    return c if c is not None else np.asarray(v, dtype=np.float64).reshape(3).tolist()
+
+
+def _wrap(angle: float) -> float:
+    """Into [−π, π] by one turn, as quat.to_euler does."""
+    if angle < -math.pi:
+        return angle + 2.0 * math.pi
+    if angle > math.pi:
+        return angle - 2.0 * math.pi
+    return angle
+
+
+def _zyx_angles(q) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) in rad: the Z-Y-X Euler angles of the orientation ``q`` (x, y, z,
+    w, any nonzero norm), bit for bit ``quat.to_euler(quat.normalize(q), "ZYX")``, in plain
+    floats (numpy costs microseconds on one quaternion). Near the lock and for anything
+    unusual (zero norm, NaN, a batch) the quaternion module itself answers (or raises)."""
+    f = _floats(q, 4)
+    if f is not None:
+        x, y, z, w = f
+        n2 = x * x + y * y + z * z + w * w
+        if 1e-12 < n2 < 1e12:
+            k = 1.0 / math.sqrt(n2)
+            x, y, z, w = x * k, y * k, z * k, w * k
+            # quat.to_euler's method for intrinsic Z-Y-X (the axes x, y, z; sign +1)
+            a, b, c, d = w - y, x + z, y + w, z - x
+            middle = 2.0 * math.atan2(math.hypot(c, d), math.hypot(a, b))
+            if _NEAR_LOCK < middle < math.pi - _NEAR_LOCK:
+                half_sum, half_diff = math.atan2(b, a), math.atan2(d, c)
+                return _wrap(half_sum + half_diff), middle - 0.5 * math.pi, _wrap(half_sum - half_diff)
+    return tuple(quat.to_euler(quat.normalize(np.asarray(q, dtype=np.float64)), "ZYX").tolist())
 
 
 class SimGimbal(Gimbal):
@@ -76,22 +144,25 @@ class SimGimbal(Gimbal):
         self._qadr = np.array([j.qpos_adr for j in joints])
         self._dadr = np.array([j.dof_adr for j in joints])
         self._aid = np.array([j.actuator_id for j in joints])
-        self._zero = np.array([j.zero_offset_ticks for j in joints], dtype=np.float64)
-        self._dir = np.array([j.direction for j in joints], dtype=np.float64)
-        self._tick_scale = self._dir * TICKS_PER_RAD  # rad -> ticks, joint to servo
-        self._rad_scale = self._dir * RAD_PER_TICK  # ticks -> rad, servo to joint
-        # (lo, hi, zero ticks, direction·ticks/rad) for the command path, as Python floats
-        self._goal_map = [(j.limits[0], j.limits[1], float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD)
+        # (zero ticks, rad -> ticks joint to servo, ticks -> rad servo to joint) for read()
+        self._read_map = [(float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD, j.direction * RAD_PER_TICK)
                           for j in joints]
-        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        # (lo, hi with the half-tick tolerance, zero ticks, direction·ticks/rad) for command()
+        self._goal_map = [(j.limits[0] - _LIMIT_TOLERANCE, j.limits[1] + _LIMIT_TOLERANCE,
+                           float(j.zero_offset_ticks), j.direction * TICKS_PER_RAD) for j in joints]
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._ctrl = memoryview(d.ctrl)  # set points, item by item: a memoryview writes them fastest
         self._sensordata, self._actuator_force = d.sensordata, d.actuator_force
         self._nan = np.full(n, np.nan)
         self._torque_on = True
         self._joint_torque = [True] * n
         self._status = ("ok",) * n
-        self._s_payload = self._gm.sensors["payload_quat"]
-        self._s_payload_base = self._gm.sensors["payload_quat_in_base"]
-        self._s_payload_gyro = self._gm.sensors["payload_gyro"]
+        sensors = self._gm.sensors
+        self._payload_xyzw = _xyzw_index(sensors["payload_quat"])
+        self._payload_base_xyzw = _xyzw_index(sensors["payload_quat_in_base"])
+        self._s_payload_gyro = sensors["payload_gyro"]
+        self._base_xyzw = _xyzw_index(sensors["base_quat"])
+        self._s_base_gyro, self._s_base_accel = sensors["base_gyro"], sensors["base_accel"]
 
         start = np.zeros(n) if initial_positions is None else np.asarray(initial_positions, dtype=np.float64)
         if start.shape != (n,):
@@ -109,12 +180,14 @@ class SimGimbal(Gimbal):
         self._integrating = any(s.integrating for s in self._servos)
         # joints with a Stribeck term: their frictionloss follows the velocity every step
         self._stribeck = [j for j in joints if j.stribeck > 0.0]
-        # the vehicle hinges: target angles and rates since _base_t
-        self._base = self._gm.base_joints
-        self._base_angles = np.zeros(3)
-        self._base_rates = np.zeros(3)
+        # the vehicle hinges: target angles (rad, Z-Y-X) at _base_t (s), turning or not
+        self._base_angles = (0.0, 0.0, 0.0)
         self._base_t = 0.0
         self._base_moving = False
+        # per hinge (actuator id, kv/kp in s), and (actuator id, angle rad, rate rad/s,
+        # kv/kp·rate rad): ctrl = angle + rate·(t − _base_t) + kv/kp·rate
+        self._base_leads = tuple((b.actuator_id, b.kv / b.kp) for b in self._gm.base_joints)
+        self._base_targets = tuple((aid, 0.0, 0.0, 0.0) for aid, _ in self._base_leads)
 
         self._write_servo_targets(0.0)
         self._write_base_targets(0.0)
@@ -141,21 +214,21 @@ class SimGimbal(Gimbal):
         if self._closed:
             self._check_open()
         q = self._qpos[self._qadr]
-        v = self._qvel[self._dadr]
-        zero = self._zero
-        positions = (np.rint(q * self._tick_scale + zero) - zero) * self._rad_scale
-        velocities = np.rint(v * (1.0 / VELOCITY_UNIT)) * VELOCITY_UNIT
+        positions, velocities = [], []
+        rates = self._qvel[self._dadr].tolist()
+        for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, q.tolist(), rates):
+            positions.append((_rint(angle * to_ticks + zero) - zero) * to_rad)
+            velocities.append(_rint(rate * _PER_VELOCITY_UNIT) * VELOCITY_UNIT)
         return JointState(
-            t=self._steps * self._dt, positions=positions, velocities=velocities,
+            t=self._steps * self._dt, positions=np.array(positions), velocities=np.array(velocities),
             effort=self._actuator_force[self._aid], temperature=self._nan.copy(), status=self._status,
-            truth_q=xyzw_from_mujoco(self._sensordata[self._s_payload]), extra={"true_positions": q})
+            truth_q=self._sensordata[self._payload_xyzw], extra={"true_positions": q})
 
     def payload_orientation(self, in_base: bool = False) -> np.ndarray:
         """The payload's true orientation (x, y, z, w) in the world, or relative to the
         base with ``in_base`` (they differ only when the base moves)."""
         self._check_open()
-        s = self._s_payload_base if in_base else self._s_payload
-        return xyzw_from_mujoco(self._sensordata[s])
+        return self._sensordata[self._payload_base_xyzw if in_base else self._payload_xyzw]
 
     def payload_gyro(self) -> np.ndarray:
         """The payload's angular velocity (rad/s) in the payload frame, as a gyro on it reads."""
@@ -174,14 +247,16 @@ class SimGimbal(Gimbal):
                              f"got {positions!r}")
         if velocities is not None:
             vel = velocities.tolist() if type(velocities) is np.ndarray else list(velocities)
-            if len(vel) != len(self._servos) or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                        for v in vel):
-                raise ValueError(f"velocities: expected {len(self._servos)} finite joint rates, got {velocities!r}")
+            if len(vel) != len(self._servos):
+                self._bad_velocities(velocities)
+            for v in vel:
+                if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                    self._bad_velocities(velocities)
         t = self._steps * self._dt
         goals = []
         for (lo, hi, zero, scale), q in zip(self._goal_map, pos):
             q = float(q)
-            if not (lo - _LIMIT_TOLERANCE <= q <= hi + _LIMIT_TOLERANCE):
+            if not (lo <= q <= hi):
                 self._check_limits(np.asarray(pos, dtype=np.float64), "command")
             goals.append(round(zero + q * scale))
         busy = self._busy_until
@@ -310,6 +385,10 @@ class SimGimbal(Gimbal):
         target = self._step_at(t)
         recording = self._recorder is not None
         paced = self.realtime or self._viewer is not None
+        if not (recording or paced):
+            if self._steps < target:
+                self._advance(target - self._steps)
+            return
         if recording and self._steps >= self._next_frame:
             self._capture_frame()
         while self._steps < target:
@@ -352,40 +431,44 @@ class SimGimbal(Gimbal):
         At ±90° pitch the base hinges lock: a nonzero ``omega`` there raises SingularityError.
         """
         self._check_open()
-        q = quat.normalize(np.asarray(q, dtype=np.float64))
-        yaw, pitch, roll = quat.to_euler(q, "ZYX").tolist()
+        yaw, pitch, roll = _zyx_angles(q)
         previous = self._base_angles
         yaw = previous[0] + math.remainder(yaw - previous[0], 2.0 * math.pi)
         roll = previous[2] + math.remainder(roll - previous[2], 2.0 * math.pi)
-        rates = np.zeros(3)
+        rates = _NO_RATES
         if omega is not None:
-            wx, wy, wz = np.asarray(omega, dtype=np.float64).reshape(3).tolist()
+            wx, wy, wz = _vector3(omega)
             cp = math.cos(pitch)
             if abs(cp) < 1e-6 and (wx or wy or wz):
                 raise SingularityError(f"set_base_orientation: pitch {math.degrees(pitch):.4f}° is at the "
                                        f"base hinges' gimbal lock; no Z-Y-X rates exist for omega {[wx, wy, wz]}")
             sr, cr = math.sin(roll), math.cos(roll)
             yaw_rate = (sr * wy + cr * wz) / cp
-            rates[:] = (yaw_rate, cr * wy - sr * wz, wx + math.sin(pitch) * yaw_rate)
+            rates = (yaw_rate, cr * wy - sr * wz, wx + math.sin(pitch) * yaw_rate)
         t = self._steps * self._dt
-        self._base_angles = np.array([yaw, pitch, roll])
-        self._base_rates = rates
+        self._base_angles = angles = (yaw, pitch, roll)
         self._base_t = t
-        self._base_moving = bool(np.any(rates != 0.0))
+        self._base_targets = tuple((aid, angle, rate, lead * rate)
+                                   for (aid, lead), angle, rate in zip(self._base_leads, angles, rates))
         self._write_base_targets(t)
+        moving = rates != _NO_RATES  # NaN counts as moving, as any(rate != 0) would
+        if moving and self._base_moving:
+            return  # the schedule stands: it already updates the set points every step
+        self._base_moving = moving
         self._refresh_schedule()
 
     def base_orientation(self) -> np.ndarray:
         """The base's orientation in the world (x, y, z, w), from its framequat sensor."""
         self._check_open()
-        return xyzw_from_mujoco(self._d.sensordata[self._gm.sensors["base_quat"]])
+        return self._sensordata[self._base_xyzw]
 
     def base_imu(self) -> BaseImu:
         """The base IMU: orientation, gyro (rad/s) and accelerometer (m/s²), base frame."""
-        self._check_open()
-        s, sd = self._gm.sensors, self._d.sensordata
-        return BaseImu(t=self.now(), q=xyzw_from_mujoco(sd[s["base_quat"]]),
-                       gyro=sd[s["base_gyro"]].copy(), accel=sd[s["base_accel"]].copy())
+        if self._closed:
+            self._check_open()
+        sd = self._sensordata
+        return BaseImu(t=self._steps * self._dt, q=sd[self._base_xyzw],
+                       gyro=sd[self._s_base_gyro].copy(), accel=sd[self._s_base_accel].copy())
 
     # ----------------------------------------------------------------- rendering, access
     def render_frame(self, width: int = 320, height: int = 240) -> np.ndarray:
@@ -424,6 +507,9 @@ class SimGimbal(Gimbal):
         if self._closed:
             raise BackendError(f"the simulated gimbal {self.config.name!r} is closed; open a new one")
 
+    def _bad_velocities(self, velocities) -> None:
+        raise ValueError(f"velocities: expected {len(self._servos)} finite joint rates, got {velocities!r}")
+
     def _check_limits(self, pos: np.ndarray, what: str) -> None:
         lo, hi = self.limits[:, 0], self.limits[:, 1]
         ok = (pos >= lo - _LIMIT_TOLERANCE) & (pos <= hi + _LIMIT_TOLERANCE)
@@ -447,10 +533,12 @@ class SimGimbal(Gimbal):
             ctrl[aid] = sign * (servo.drive_target(t) - zero)
 
     def _write_base_targets(self, t: float) -> None:
+        """The base hinges' set points at ``t`` (s): the ramp from ``_base_t``, the kv/kp
+        lead making the actuator's damping pull toward the rate."""
         ctrl = self._ctrl
         dt = t - self._base_t
-        for b, angle, rate in zip(self._base, self._base_angles.tolist(), self._base_rates.tolist()):
-            ctrl[b.actuator_id] = angle + rate * dt + (b.kv / b.kp) * rate
+        for aid, angle, rate, lead in self._base_targets:
+            ctrl[aid] = angle + rate * dt + lead
 
     def _refresh_schedule(self) -> None:
         """When the set points next need per-step updates (``_busy_until``) and when the
@@ -490,18 +578,19 @@ class SimGimbal(Gimbal):
                 self._steps = s + quiet
                 continue
             busy = min(end, max(s + 1, self._step_at(self._busy_until)))
-            write_base = self._base_moving
             integrate = self._integrating
             stribeck = self._stribeck
             ctrl, drive = self._ctrl, self._drive
+            base = self._base_targets if self._base_moving else ()
+            base_t = self._base_t
             for k in range(s, busy):
                 tk = k * dt
                 if integrate:
                     self._accumulate_errors(tk)
                 for servo, sign, zero, aid in drive:
                     ctrl[aid] = sign * (servo.drive_target(tk) - zero)
-                if write_base:
-                    self._write_base_targets(tk)
+                for aid, angle, rate, lead in base:  # _write_base_targets(tk), inlined
+                    ctrl[aid] = angle + rate * (tk - base_t) + lead
                 if stribeck:
                     self._write_stribeck_friction()
                 step2(m, d)
