@@ -98,3 +98,28 @@ def test_a_switch_to_a_planned_move_is_planned_beside_the_loop(tmp_path):
     assert np.all(steps <= limit * 1.05 + 1e-9), np.degrees(steps.max(axis=0))
     # and the move arrived
     np.testing.assert_allclose(np.degrees(ticks[-1].command), [-10.0, 0.0, 20.0], atol=0.1)
+
+
+def test_a_late_loop_skips_ticks_but_never_a_trajectory_s_last_one(tmp_path):
+    """A stall of the loop (here an observer sleeping 0.3 s three ticks before the end)
+    makes the next tick late by many periods: the loop skips the ticks whose time has
+    passed, but not past the trajectory's last sample, so the run still ends on it."""
+    import time
+
+    cfg = dxl_config(XM430)
+    ticks, stalled = [], []
+    with opened(cfg) as (emu, gimbal):
+        def stall(data):
+            ticks.append(data)
+            end = controller.mode.end_elapsed
+            if not stalled and end is not None and data.elapsed >= end - 3.0 / RATE - 1e-9:
+                stalled.append(data.elapsed)
+                time.sleep(0.3)
+
+        mode = TrajectoryMode(move_plan(from_zyx(math.radians(20.0), 0.0, 0.0), duration=1.0))
+        controller = Controller(gimbal, cfg, RATE, mode=mode, observers=[stall])
+        result = controller.run_until(lambda c: c.mode.done, timeout=10.0)
+    assert stalled and result.missed_ticks >= 2
+    assert ticks[-1].elapsed == pytest.approx(mode.end_elapsed, abs=1e-9)
+    assert ticks[-1].elapsed - ticks[-2].elapsed == pytest.approx(3.0 / RATE, abs=1e-9)  # two skipped, not more
+    np.testing.assert_allclose(np.degrees(ticks[-1].command), [20.0, 0.0, 0.0], atol=1e-6)

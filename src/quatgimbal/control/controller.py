@@ -150,6 +150,9 @@ class Controller:
         self._goal_rates = None
         self._preparing: _Preparation | None = None
         self._clock_running = False
+        #: elapsed time (s) at which the run will end, where a caller knows it before the
+        #: end (a trajectory's end + its settling time): a late loop never skips past it
+        self.end_at: float | None = None
         self._zeros = [0.0] * n  # rates or accelerations at rest (shared: never changed)
 
     # ------------------------------------------------------------------ commands
@@ -263,8 +266,8 @@ class Controller:
                     late = gimbal.now() - tick_time
                     if late > MISSED_FRACTION * self.dt:
                         missed += 1
-                        if late > self.dt:  # skip the ticks whose time has passed
-                            skipped = int(late / self.dt)
+                        if late > self.dt:  # skip the ticks whose time has passed, never the last one
+                            skipped = min(int(late / self.dt), max(0, self._last_tick_index(i, total) - i))
                             missed += skipped
                             i += skipped
                     self.elapsed = i * self.dt
@@ -314,6 +317,17 @@ class Controller:
         if traceback_path is not None:
             fault.quatgimbal_traceback = traceback_path
         raise fault
+
+    def _last_tick_index(self, i: int, total) -> float:
+        """The index of the next tick the run must not skip past, where one is known: its
+        end (``total`` s, or :attr:`end_at`), or the tick that plays the active mode's last
+        sample while it is ahead. Late ticks are skipped up to it, not past it, so a late
+        loop still plays a trajectory's last sample and ends at the run's last moment."""
+        ends = [round(t / self.dt) for t in (total, self.end_at) if t is not None]
+        mode_end = getattr(self.mode, "end_elapsed", None)
+        if mode_end is not None and round(mode_end / self.dt) > i:
+            ends.append(round(mode_end / self.dt))
+        return min(ends, default=math.inf)
 
     def _tick(self, record) -> bool:
         """One tick; True when the active mode ended the run."""

@@ -53,6 +53,7 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
     def finished(c) -> bool:
         if mode.done and not done_at:
             done_at.append(c.elapsed)
+            c.end_at = c.elapsed + settle  # a late loop skips ticks up to the end, not past it
         return bool(done_at) and c.elapsed >= done_at[0] + settle - 1e-9
 
     result = controller.run_until(finished)

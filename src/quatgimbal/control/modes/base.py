@@ -93,6 +93,9 @@ class Mode:
     def __init__(self):
         self.done = False
 
+    #: elapsed time (s) of the mode's last tick where its plan has one (a trajectory)
+    end_elapsed: float | None = None
+
     def prepare(self, controller, start) -> None:
         """Before the mode becomes active: slow work from the joint angles ``start`` (rad),
         possibly in another thread while the previous mode runs (read the controller only)."""

@@ -91,6 +91,13 @@ class TrajectoryMode(Mode):
         if self.align_time:
             controller.set_time_origin(tick.elapsed + len(self.approach) * tick.dt)
 
+    @property
+    def end_elapsed(self) -> float | None:
+        """Elapsed time (s) of the tick that plays the last sample (None before the start)."""
+        if self.joint_traj is None:
+            return None
+        return self.t_start + (len(self.approach) + len(self.angles) - 1) * self.dt
+
     def update(self, tick: Tick) -> Target:
         chain = tick.controller.chain
         # the sample is the one of the gimbal's time: a real-time loop that skipped late
