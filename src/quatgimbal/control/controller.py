@@ -28,7 +28,6 @@ is closed with ``summary.json``. The controller sees only the ``Gimbal`` interfa
 from __future__ import annotations
 
 import math
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ import numpy as np
 from ..errors import ConfigError, QuatgimbalError, ReachabilityError
 from ..gimbal import Gimbal
 from .modes.base import Mode, Target, Tick
+from .preparation import Preparation
 from .fastmath import floats, joint_rates3, qconj, qmul, qrot
 from .setpoint import SetpointFilter
 from .stopping import Terminated, apply_policy, save_traceback, signals_as_exceptions, signals_deferred
@@ -148,7 +148,7 @@ class Controller:
         self.elapsed = 0.0
         self._started = False
         self._goal_rates = None
-        self._preparing: _Preparation | None = None
+        self._preparing: Preparation | None = None
         self._clock_running = False
         #: elapsed time (s) at which the run will end, where a caller knows it before the
         #: end (a trajectory's end + its settling time): a late loop never skips past it
@@ -387,7 +387,7 @@ class Controller:
             self._modes.append(old)
             self._mode_starts.append(self.elapsed)
         if mode.plans_ahead and self._clock_running and self.gimbal.wall_clock:
-            self._preparing = _Preparation(mode, self, self.filter.position)
+            self._preparing = Preparation(mode, self, self.filter.position)
         else:
             self._activate(mode)
 
@@ -601,39 +601,3 @@ def _imu_attitude(gimbal):
         return imu.q, imu.gyro
 
     return attitude
-
-
-class _Preparation:
-    """A mode's :meth:`~.modes.base.Mode.prepare` running in a thread beside the loop (a
-    wall-clock gimbal holds its last goal while the loop does anything slow; the previous
-    mode keeps commanding meanwhile). Python switches threads every 5 ms by default: while
-    the plan runs the interval is lowered to 0.5 ms, so the loop's ticks wait less for it."""
-
-    SWITCH_INTERVAL = 0.0005
-
-    def __init__(self, mode: Mode, controller: "Controller", start):
-        self.mode, self._error = mode, None
-        self._interval = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._interval, self.SWITCH_INTERVAL))
-        self._thread = threading.Thread(target=self._run, args=(controller, np.array(start, float)),
-                                        name=f"prepare {mode.name}", daemon=True)
-        self._thread.start()
-
-    def _run(self, controller, start) -> None:
-        try:
-            self.mode.prepare(controller, start)
-        except BaseException as exc:  # handed to the loop, which raises it as a fault
-            self._error = exc
-        finally:
-            sys.setswitchinterval(self._interval)
-
-    @property
-    def finished(self) -> bool:
-        return not self._thread.is_alive()
-
-    def result(self) -> Mode:
-        """The prepared mode; raises what its preparation raised."""
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self.mode

@@ -1,0 +1,245 @@
+"""The time warp τ(t) of :func:`~.joint.joint_trajectory`: the time-optimal (dτ/dt)² on the
+planning grid for the joint rate and acceleration limits (numerical TOPP), its slowdowns
+smoothed for the jerk limits, and the warp itself (τ, dτ/dt, d²τ/dt² at any new time t).
+
+τ is the trajectory's own time (s), t the new one (s); x = (dτ/dt)² ≤ 1; joint quantities
+are rad, rad/s, rad/s², rad/s³. See the module doc of :mod:`.joint` for the method.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from ..errors import QuatgimbalError
+from .base import sample_times
+
+#: dτ/dt below 1 - this counts as slowed down.
+SLOW_TOL = 1e-6
+#: the first smoothing window of a slowdown, in planning steps; each widening doubles it
+#: (a shallow dip needs a few ms, a deep one a few tenths of a second)
+_JERK_FIRST_WINDOW_STEPS = 4
+_JERK_WIDENINGS = 16
+
+
+class Warp:
+    """τ(t) from grid values: x = (dτ/dt)² at planning points ``tau_grid``, constant
+    d²τ/dt² on each interval. Arrays: ``tau_grid`` (M+1,), ``x`` (M+1,), ``t_grid`` (M+1,)."""
+
+    def __init__(self, tau_grid: np.ndarray, x: np.ndarray):
+        self.tau_grid, self.x = tau_grid, x
+        speed = np.sqrt(x)
+        dtau = np.diff(tau_grid)
+        moving = speed[:-1] + speed[1:]
+        if np.any(moving <= 0.0):
+            k = int(np.argmax(moving <= 0.0))
+            raise QuatgimbalError(f"joint_trajectory: the time scaling stops the path at t = {tau_grid[k]:.4f} s "
+                                  f"(a joint would need an unbounded rate); the path crosses a singularity")
+        dt = np.where(dtau > 0.0, 2.0 * dtau / np.where(moving > 0.0, moving, 1.0), 0.0)
+        self.t_grid = np.concatenate(([0.0], np.cumsum(dt)))
+        self.speed = speed
+        self.accel = np.where(dtau > 0.0, np.diff(x) / (2.0 * np.where(dtau > 0.0, dtau, 1.0)), 0.0)
+        self.duration = float(self.t_grid[-1])
+        self._t_py = self.t_grid[1:-1].tolist()
+
+    def evaluate(self, t: np.ndarray):
+        """(τ, dτ/dt, d²τ/dt²) at new times ``t`` (held at the ends outside)."""
+        tc = np.clip(t, 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t_grid, tc, side="right") - 1, 0, len(self.accel) - 1)
+        dt = tc - self.t_grid[k]
+        tau = self.tau_grid[k] + self.speed[k] * dt + 0.5 * self.accel[k] * dt * dt
+        tau = np.minimum(tau, self.tau_grid[k + 1])
+        rate = self.speed[k] + self.accel[k] * dt
+        return tau, rate, self.accel[k].copy()
+
+    def tau(self, t):
+        if type(t) is float or type(t) is int or np.ndim(t) == 0:
+            t = min(max(float(t), 0.0), self.duration)
+            k = min(bisect.bisect_right(self._t_py, t), len(self._t_py))
+            dt = t - float(self.t_grid[k])
+            return min(float(self.tau_grid[k] + self.speed[k] * dt + 0.5 * self.accel[k] * dt * dt),
+                       float(self.tau_grid[k + 1]))
+        return self.evaluate(np.asarray(t, dtype=float))[0]
+
+
+def sampled(tau, angles, warp: "Warp", rate_hz: float):
+    """The warp at the control rate: new times t, (τ, dτ/dt, d²τ/dt²) there, and the
+    planning path's joint angles interpolated at those τ (the guide of the final IK)."""
+    t = sample_times(warp.duration, rate_hz)
+    tau_t, tau_rate, tau_accel = warp.evaluate(t)
+    guide = np.stack([np.interp(tau_t, tau, angles[:, j]) for j in range(angles.shape[1])], axis=1)
+    return t, tau_t, tau_rate, tau_accel, guide
+
+
+def jerk_limited_warp(tau, angles, d1, d2, x, jmax, rate_hz: float):
+    """The warp of ``x`` (the time-optimal (dτ/dt)²) with each slowdown smoothed just
+    enough (:func:`_smoothed_slowdowns`) that the jerk the warp adds is within ``jmax``
+    (rad/s³) at every sample; unchanged where nothing is slowed or no jerk limit is set.
+    Returns the warp and :func:`sampled`. Where slowdowns lie so close that their
+    smoothing overlaps, the whole path is smoothed with one window, widened until the
+    samples pass (:func:`_warp_jerk_within`)."""
+    warp = Warp(tau, x)
+    if not np.isfinite(jmax).any() or float(np.min(x)) >= 1.0 - SLOW_TOL or float(np.min(x)) <= 0.0:
+        return (warp, *sampled(tau, angles, warp, rate_hz))
+    smooth, window = _smoothed_slowdowns(tau, d1, d2, x, jmax)
+    for _ in range(_JERK_WIDENINGS + 1):
+        warp = Warp(tau, smooth)
+        samples = sampled(tau, angles, warp, rate_hz)
+        if _warp_jerk_within(tau, d1, d2, samples, jmax) or window > 2.0 * float(tau[-1]):
+            break
+        window *= 2.0
+        smooth = _jerk_smoothed(tau, x, window)
+    return (warp, *samples)  # the samples' check reports what is left
+
+
+def _smoothed_slowdowns(tau, d1, d2, x, jmax):
+    """``x`` with every slowed stretch smoothed by :func:`_jerk_smoothed` over the
+    narrowest window (doubling from a few planning steps) whose jerk in τ passes
+    :func:`_jerk_of_x_within` around it; each stretch on its own, so a shallow dip is not
+    widened as much as a deep one. Returns the result and the widest window (τ-s)."""
+    step = float(np.median(np.diff(tau)))
+    out = np.ones_like(x)
+    widest = 0.0
+    for a, b in _runs(x < 1.0 - SLOW_TOL):
+        window = _JERK_FIRST_WINDOW_STEPS * step
+        for _ in range(_JERK_WIDENINGS + 1):
+            lo = int(np.searchsorted(tau, tau[a] - window - 2.0 * step))
+            hi = int(np.searchsorted(tau, tau[b - 1] + window + 2.0 * step, side="right"))
+            part = np.ones(hi - lo)
+            part[a - lo:b - lo] = x[a:b]
+            smooth = _jerk_smoothed(tau[lo:hi], part, window)
+            if _jerk_of_x_within(tau[lo:hi], d1[lo:hi], d2[lo:hi], smooth, jmax):
+                break
+            window *= 2.0
+        out[lo:hi] = np.minimum(out[lo:hi], smooth)
+        widest = max(widest, window)
+    return np.minimum(out, x), widest
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, end) index ranges where ``mask`` is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def _jerk_of_x_within(tau, d1, d2, x, jmax) -> bool:
+    """The jerk a warp x = (dτ/dt)² adds, θ′ s‴ + 3 θ″ s′ s″ with s′ = √x, s″ = x′/2 and
+    s‴ = √x x″/2 (primes on x: d/dτ, by differences on the grid), within ``jmax``."""
+    if len(tau) < 3:
+        return True
+    dx = np.gradient(x, tau)
+    ddx = np.gradient(dx, tau)
+    speed = np.sqrt(np.maximum(x, 0.0))
+    jerk = np.abs(d1 * (0.5 * speed * ddx)[:, None] + 3.0 * d2 * (0.5 * speed * dx)[:, None])
+    return bool(np.all(jerk <= jmax * (1.0 + 1e-6)))
+
+
+def _jerk_smoothed(tau, x, window: float) -> np.ndarray:
+    """``x`` (dτ/dt)² on the planning grid ``tau``, lowered and smoothed over ``window`` τ-s:
+    a running minimum over the window, then a running mean over it.
+
+    The minimum makes the result never exceed ``x`` (so every rate limit still holds, and
+    nothing gets faster than planned); the mean bounds its second derivative in τ by
+    ``4 max|dx/dτ| / window``, so the path acceleration changes gradually (a bounded path
+    jerk) instead of switching at once. Computed on a uniform grid of about the planning
+    step (each cell takes the lowest ``x`` inside it) and interpolated back.
+    """
+    steps = np.diff(tau)
+    step = min(float(np.median(steps[steps > 0.0])) if np.any(steps > 0.0) else window, window / 8.0)
+    start, span = float(tau[0]), float(tau[-1] - tau[0])
+    cells = int(math.ceil(span / step)) + 1
+    grid = np.linspace(start, start + span, cells)
+    low = np.interp(grid, tau, x)
+    owner = np.clip(np.rint((tau - start) / (grid[1] - grid[0])).astype(np.intp), 0, cells - 1) if cells > 1 else \
+        np.zeros(len(tau), np.intp)
+    np.minimum.at(low, owner, x)
+    half = max(1, int(math.ceil(0.5 * window / max(grid[1] - grid[0], 1e-12))) if cells > 1 else 1)
+    floor = _running_min(low, half)
+    mean = _running_mean(floor, half)
+    return np.minimum(np.interp(tau, grid, mean), x)
+
+
+def _running_min(values: np.ndarray, half: int) -> np.ndarray:
+    """min of ``values[i - half : i + half + 1]`` (beyond the ends: no constraint), O(N)
+    (van Herk / Gil-Werman: prefix and suffix minima in blocks of the window)."""
+    width = 2 * half + 1
+    n = len(values)
+    padded = np.concatenate((np.full(half, np.inf), values, np.full(half + (-(n + 2 * half)) % width, np.inf)))
+    blocks = padded.reshape(-1, width)
+    prefix = np.minimum.accumulate(blocks, axis=1).reshape(-1)
+    suffix = np.minimum.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].reshape(-1)
+    return np.minimum(suffix[:n], prefix[width - 1:width - 1 + n])
+
+
+def _running_mean(values: np.ndarray, half: int) -> np.ndarray:
+    """mean of ``values[i - half : i + half + 1]``, the ends repeated beyond the array."""
+    padded = np.concatenate((np.full(half, values[0]), values, np.full(half, values[-1])))
+    total = np.concatenate(([0.0], np.cumsum(padded)))
+    width = 2 * half + 1
+    return (total[width:] - total[:-width]) / width
+
+
+def _warp_jerk_within(tau, d1, d2, sampled, jmax) -> bool:
+    """True when the jerk the warp itself adds, θ′ s‴ + 3 θ″ s′ s″ (s = τ(t); the path's
+    own θ‴ s′³ is the trajectory's timing law, which a slowdown only lowers), stays within
+    ``jmax`` at every sample (s‴ by differences at the control rate)."""
+    t, tau_t, tau_rate, tau_accel, _ = sampled
+    if len(t) < 2:
+        return True
+    jerk_of_warp = np.gradient(tau_accel, t)
+    for j in range(d1.shape[1]):
+        p, r = np.interp(tau_t, tau, d1[:, j]), np.interp(tau_t, tau, d2[:, j])
+        if np.any(np.abs(p * jerk_of_warp + 3.0 * r * tau_rate * tau_accel) > jmax[j] * (1.0 + 1e-6)):
+            return False
+    return True
+
+
+def time_optimal_x(tau, d1, d2, vmax, amax) -> np.ndarray:
+    """The largest feasible x = (dτ/dt)² <= 1 on the grid: backward then forward pass.
+
+    On interval k the path acceleration u = d²τ/dt² is constant and x_{k+1} = x_k + 2 Δτ u.
+    Each joint's acceleration ``θ' u + θ'' x`` is bounded at both ends of the interval:
+    at its start (θ'_k, θ''_k, x_k) and at its end (θ'_{k+1}, θ''_{k+1}, x_k + 2Δτ u).
+    Every such bound reads ``u ∈ [−w − c x_k, w − c x_k]`` for some (w, c).
+    """
+    n_pts = len(tau)
+    ds = np.diff(tau)
+    # start-of-interval bounds: w = A/|θ'_k|, c = θ''_k/θ'_k; end: e = θ'_{k+1} + 2Δτ θ''_{k+1}
+    coef = np.concatenate((d1[:-1], d1[1:] + 2.0 * ds[:, None] * d2[1:]), axis=1)
+    curv = np.concatenate((d2[:-1], d2[1:]), axis=1)
+    limit = np.concatenate((amax, amax))
+    moving = np.abs(coef) > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(moving, limit / np.abs(coef), np.inf)
+        c = np.where(moving, curv / coef, 0.0)
+        # where a coefficient vanishes only |θ''| x <= A is left
+        still = np.where(~moving & (np.abs(curv) > 0.0), limit / np.abs(curv), np.inf).min(axis=1)
+        # some u fits every bound: −w_i − c_i x <= w_j − c_j x for every pair (i, j)
+        diff = c[:, None, :] - c[:, :, None]            # [k, i, j] = c_j − c_i
+        width = w[:, :, None] + w[:, None, :]
+        pair = np.where(diff > 0.0, width / np.where(diff > 0.0, diff, 1.0), np.inf)
+        x_accel = np.append(np.minimum(pair.reshape(n_pts - 1, -1).min(axis=1), still), np.inf)
+        absd1 = np.abs(d1)
+        x_rate = np.where(absd1 > 1e-12, (vmax / np.where(absd1 > 1e-12, absd1, 1.0)) ** 2, np.inf).min(axis=1)
+    mv = np.minimum.reduce([np.ones(n_pts), x_rate, x_accel]).tolist()
+    ds_py, bounds = ds.tolist(), [[(wi, ci) for wi, ci in zip(wr, cr) if wi != math.inf]
+                                  for wr, cr in zip(w.tolist(), c.tolist())]
+    # backward: the largest x_k that can still brake to x_{k+1}: x + 2Δτ·max(−w − c x) <= B
+    bound = mv[:]
+    for k in range(n_pts - 2, -1, -1):
+        b_next, h = bound[k + 1], ds_py[k]
+        best = mv[k]
+        for wi, ci in bounds[k]:
+            factor = 1.0 - 2.0 * h * ci
+            if factor > 0.0:
+                best = min(best, (b_next + 2.0 * h * wi) / factor)
+        bound[k] = max(best, 0.0)
+    # forward: accelerate as much as every bound and the backward bound allow
+    x = [bound[0]]
+    for k in range(n_pts - 1):
+        xk, h = x[-1], ds_py[k]
+        u_max = min((wi - ci * xk for wi, ci in bounds[k]), default=math.inf)
+        x.append(max(0.0, min(bound[k + 1], xk + 2.0 * h * u_max)))
+    return np.array(x)
