@@ -7,6 +7,7 @@ dynamixel-sdk, must recover armature, Coulomb and viscous friction and the P div
 twin within 0.2° RMS per joint (the defaults' prediction error is printed as the "before").
 """
 
+import dataclasses
 import math
 import time
 import tomllib
@@ -17,8 +18,11 @@ import pytest
 
 from quatgimbal import config
 from quatgimbal.cli import main
+from quatgimbal.cli.identify import friction_constraints, load_inertias
 from quatgimbal.cli.plot import read_run
-from quatgimbal.servo import SERVO_SPECS
+from quatgimbal.control.experiments import identification_config
+from quatgimbal.servo import RAD_PER_TICK, SERVO_SPECS
+from quatgimbal.servo.identify import known_servo, simulate_lanes
 from quatgimbal.sim.backend import SimGimbal
 
 from test_end_to_end import start_emulator, stop
@@ -142,6 +146,8 @@ def test_identify_on_the_simulator_recovers_its_own_model(tmp_path):
     cfg = config.load(SIM).joints[1].servo
     assert got["tilt"]["armature_kgm2"] == pytest.approx(cfg.armature_kgm2, rel=0.1)
     assert got["tilt"]["kp_divisor"] == pytest.approx(cfg.kp_divisor, rel=0.1)
+    assert got["tilt"]["friction_coulomb_nm"] == pytest.approx(cfg.friction_coulomb_nm, rel=0.1)
+    assert got["tilt"]["friction_viscous_nms"] == pytest.approx(cfg.friction_viscous_nms, rel=0.1)
     assert got["tilt"]["fit"]["rms_after_deg"] < 0.1
     assert math.isfinite(got["tilt"]["fit"]["latency_s"])
     # the written file is a valid include (supply_voltage 5.0 is in both: the same value is fine)
@@ -151,3 +157,35 @@ def test_identify_on_the_simulator_recovers_its_own_model(tmp_path):
     (tmp_path / "sim.toml").write_text(text)
     loaded = config.load(tmp_path / "sim.toml")
     assert loaded.joints[1].servo.armature_kgm2 == pytest.approx(got["tilt"]["armature_kgm2"])
+
+
+@pytest.mark.parametrize("twin", list(TWINS))
+def test_the_fit_model_is_the_simulator(twin):
+    """The fit's plant (``simulate_lanes``) at a twin's parameters reproduces the simulator
+    that twin runs on (MuJoCo's step and soft friction loss, the creep in the dead band
+    included): a large step and a small one on the tilt joint, as identification drives it.
+    A fit of any other model is biased by the difference (an ideal-stiction model with a
+    trapezoidal step was 0.1° RMS off and recovered Coulomb friction up to 13 % low)."""
+    host = config.load(SIM)
+    run_cfg = identification_config(host)
+    truth = TWINS[twin]
+    twin_cfg = dataclasses.replace(run_cfg, joints=tuple(
+        dataclasses.replace(j, servo=dataclasses.replace(j.servo, **truth)) for j in run_cfg.joints))
+    goals = [round(math.radians(a) / RAD_PER_TICK) * RAD_PER_TICK for a in (-30.0, -27.0)]
+    q_sim = []
+    with SimGimbal(twin_cfg) as g:
+        for k in range(1200):  # 0.6 s on each goal, 1 ms steps
+            if k % 600 == 0:
+                g.command([0.0, goals[k // 600]])
+            q_sim.append(g.read().extra["true_positions"][1])
+            g.wait_until((k + 1) * 0.001)
+    known = known_servo(run_cfg.joints[1].servo, friction_constraints(host)[1])
+    goal = np.repeat(goals, 600)[None, :]
+    scale = run_cfg.joints[1].servo.kp_divisor / truth["kp_divisor"]  # the twin's P over the assumed one
+    q_fit = simulate_lanes(goal, np.zeros(1), scale * known.kp, known.kd, known.torque_limit,
+                           known.back_emf + truth["friction_viscous_nms"], truth["armature_kgm2"] + load_inertias(host)[1],
+                           truth["friction_coulomb_nm"], np.zeros(1), known.stribeck_velocity, known.stribeck_alpha,
+                           0.001, known.friction_impedance, known.friction_damping)[0]
+    error = np.degrees(np.abs(q_fit - np.array(q_sim)))
+    print(f"{twin}: fit model vs simulator, max {error.max():.5f}°")
+    assert error.max() < 0.002, f"{twin}: the fit's model is {error.max():.4f}° from the simulator"

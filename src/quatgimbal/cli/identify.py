@@ -48,26 +48,49 @@ def joint_indices(cfg, names) -> list[int]:
     return [known.index(name) for name in names]
 
 
+def _mujoco_model(cfg):
+    """The config's MuJoCo model (the sim's ``backend.model`` or a Dynamixel config's
+    ``twin_model``) and the config it was loaded with; (None, cfg) without one."""
+    from ..sim.model import load_model
+
+    if cfg.backend.kind == "dynamixel":
+        if cfg.backend.twin_model is None:
+            return None, cfg
+        from ..emulator.twin import twin_sim_config
+
+        cfg = twin_sim_config(cfg)
+    return load_model(cfg), cfg
+
+
 def load_inertias(cfg) -> np.ndarray | None:
     """Rigid-body inertia about each axis at the home pose (kg·m²) from the config's MuJoCo
     model (the sim's ``backend.model`` or a Dynamixel config's ``twin_model``); None without one."""
     from ..control.experiments import home_angles
-    from ..sim.model import load_model, rigid_inertia
+    from ..sim.model import rigid_inertia
 
-    if cfg.backend.kind == "dynamixel":
-        if cfg.backend.twin_model is None:
-            return None
-        from ..emulator.twin import twin_sim_config
-
-        cfg = twin_sim_config(cfg)
-    return rigid_inertia(load_model(cfg), home_angles(cfg))
+    gm, cfg = _mujoco_model(cfg)
+    return None if gm is None else rigid_inertia(gm, home_angles(cfg))
 
 
-def fit_records(cfg, records, loads, friction_model: str = "auto") -> tuple[dict, list]:
+def friction_constraints(cfg) -> list[tuple[float, float]] | None:
+    """Per joint the ``(d, b)`` of the simulator's soft friction loss
+    (``servo.identify.soft_friction``) from the MuJoCo model's ``solreffriction`` and
+    ``solimpfriction``; None without a model (the fit then takes MuJoCo's defaults)."""
+    from ..servo.identify import soft_friction
+
+    gm, _ = _mujoco_model(cfg)
+    if gm is None:
+        return None
+    m = gm.model
+    return [soft_friction(m.dof_solref[j.dof_adr], m.dof_solimp[j.dof_adr]) for j in gm.joints]
+
+
+def fit_records(cfg, records, loads, friction_model: str = "auto", friction=None) -> tuple[dict, list]:
     """Fit every recorded joint of a run with ``cfg`` (the identification settings, see
     ``control.experiments.identification_config``): ({joint: params table}, [FitResult]).
     ``friction_model``: "M1" (Coulomb + viscous), or "auto" (M2's Stribeck term kept per
-    joint where it lowers the residual clearly)."""
+    joint where it lowers the residual clearly). ``friction``: per joint the simulator's soft
+    friction (``friction_constraints``; None: MuJoCo's defaults)."""
     from ..servo import RAD_PER_TICK
     from ..servo.identify import PlantParams, identify, known_servo, params_table, split_segments
 
@@ -77,7 +100,8 @@ def fit_records(cfg, records, loads, friction_model: str = "auto") -> tuple[dict
         goals = np.rint(rec.cmd / RAD_PER_TICK) * RAD_PER_TICK  # what the servo was sent
         guess = PlantParams(inertia=servo.armature_kgm2 + loads[rec.index], viscous=servo.friction_viscous_nms,
                             coulomb=servo.friction_coulomb_nm, p_scale=1.0, latency=0.005)
-        problems.append((split_segments(rec.t_meas, goals, rec.meas, t_cmd=rec.t_cmd), known_servo(servo), guess))
+        known = known_servo(servo, None if friction is None else friction[rec.index])
+        problems.append((split_segments(rec.t_meas, goals, rec.meas, t_cmd=rec.t_cmd), known, guess))
     results = identify(problems, try_stribeck=friction_model == "auto")
     tables = {}
     for rec, result in zip(records, results):
@@ -151,7 +175,7 @@ def identify_command(args) -> int:
             for bar in bars:
                 bar.close()
     measured = time.perf_counter() - start
-    tables, results = fit_records(run_cfg, records, loads, args.friction_model)
+    tables, results = fit_records(run_cfg, records, loads, args.friction_model, friction_constraints(cfg))
     header = (f"quatgimbal identify of {cfg.path.name} ({cfg.name}); SI units. Include it in a config with\n"
               f'[joints.servo] params = "{PARAMS_FILE}" (path relative to the config), or copy the keys.')
     (out / PARAMS_FILE).write_text(params_toml(tables, header))

@@ -14,6 +14,14 @@ one: ``kp_divisor_true = kp_divisor / s``) and the command-to-motion latency ``L
 M2 adds a Stribeck term ``Fs·exp(−|q̇/ω_s|^α)`` (``ω_s``, ``α`` fixed at the published
 fit).
 
+"As the simulator runs it" includes its numerics, because a fit of another model is biased
+by the difference (a fit with ideal stiction and a trapezoidal position update, 0.1° RMS
+from MuJoCo at the true parameters, recovered the MuJoCo twin's Coulomb friction up to 13 %
+low): MuJoCo's ``implicitfast`` step (damping implicit, the position advanced with the new
+velocity) and its friction loss, a soft constraint (:func:`soft_friction`): while the shaft
+slides the friction is ``Fc``; a drive ``τ`` below ``Fc`` does not hold the shaft still
+but lets it creep at ``(1 − d)/d · τ/(J·b)`` (about 0.5°/s after a step on a heavy XL330).
+
 The saturation at ``τ_max`` (the stall torque at the supply voltage) is what makes the
 scale identifiable: in the linear region ``J``, ``b_v``, ``Fc`` and ``s·kp`` can only be
 told apart up to one common factor, so the large steps must saturate the motor.
@@ -41,6 +49,28 @@ _REST_TIME = 0.25
 _LEAD = 0.02  # s of rest kept before the segment's first new command
 
 
+#: MuJoCo's default solver parameters of a joint's friction loss: ``solreffriction``
+#: (time constant s, damping ratio) and ``solimpfriction`` (d0, dmax, ...).
+MUJOCO_SOLREF = (0.02, 1.0)
+MUJOCO_SOLIMP = (0.9, 0.95)
+
+
+def soft_friction(solref=MUJOCO_SOLREF, solimp=MUJOCO_SOLIMP) -> tuple[float, float]:
+    """``(d, b)`` of MuJoCo's friction-loss constraint with these ``solref`` / ``solimp``:
+    the impedance ``d`` (its ``solimp`` d0: a friction row has no violation) and the
+    reference damping ``b`` (1/s; ``2/(dmax·timeconst)``, or ``−damping/dmax`` for MuJoCo's
+    direct form, a negative ``solref``). The friction torque on a joint of inertia ``J``
+    (the solver's regularizer is ``(1 − d)/d`` of its inverse weight ``1/J``) is then
+    ``clip(−d·(J·b·q̇ + τ_free), ±Fc)``, ``τ_free`` every other torque on it."""
+    timeconst, ratio = float(solref[0]), float(solref[1])
+    d, dmax = float(solimp[0]), float(solimp[1])
+    b = 2.0 / (dmax * timeconst) if timeconst > 0.0 else -ratio / dmax
+    return d, b
+
+
+_D, _B = soft_friction()
+
+
 @dataclass(frozen=True)
 class KnownServo:
     """What the config and datasheet fix for one joint (SI, joint frame).
@@ -48,7 +78,8 @@ class KnownServo:
     ``kp`` N·m/rad (the P gain as the config assumes it), ``kd`` N·m·s/rad, ``torque_limit``
     N·m (stall torque at the supply voltage times PWM Limit / 885), ``back_emf`` N·m·s/rad
     (K²/R), ``tick`` rad (goal quantum), ``stribeck_velocity`` rad/s and ``stribeck_alpha``
-    for M2.
+    for M2, ``friction_impedance`` and ``friction_damping`` (1/s) the simulator's soft
+    friction (:func:`soft_friction`; MuJoCo's defaults unless the model sets others).
     """
 
     kp: float
@@ -58,18 +89,22 @@ class KnownServo:
     tick: float = 2.0 * math.pi / 4096
     stribeck_velocity: float = 4.167
     stribeck_alpha: float = 1.364
+    friction_impedance: float = _D
+    friction_damping: float = _B
 
 
-def known_servo(servo_config) -> KnownServo:
+def known_servo(servo_config, friction: tuple[float, float] | None = None) -> KnownServo:
     """What a ``quatgimbal.config.ServoConfig`` fixes: its gains at its supply voltage, with
-    the profile and feedforward off (identification runs without them)."""
+    the profile and feedforward off (identification runs without them); ``friction`` the
+    simulator's ``(d, b)`` of :func:`soft_friction` for this joint (default MuJoCo's)."""
     spec = servo_config.spec
     settings = replace(ServoSettings.from_config(servo_config), profile_velocity=0, profile_acceleration=0,
                        feedforward_1st_gain=0, feedforward_2nd_gain=0)
     gains = servo_gains(spec, settings)
+    d, b = soft_friction() if friction is None else friction
     return KnownServo(kp=gains.kp, kd=gains.kd, torque_limit=gains.torque_limit, back_emf=spec.back_emf_damping,
                       tick=RAD_PER_TICK, stribeck_velocity=servo_config.stribeck_velocity_rads,
-                      stribeck_alpha=servo_config.stribeck_alpha)
+                      stribeck_alpha=servo_config.stribeck_alpha, friction_impedance=d, friction_damping=b)
 
 
 @dataclass(frozen=True)
@@ -183,31 +218,30 @@ def _weights(seg: Segment) -> np.ndarray:
 
 
 def simulate_lanes(goal, q0, kp, kd, limit, damping, inertia, coulomb, stribeck, stribeck_velocity,
-                   stribeck_alpha, h: float) -> np.ndarray:
+                   stribeck_alpha, h: float, impedance=_D, friction_damping=_B) -> np.ndarray:
     """Positions (L, T) rad of L independent joints ("lanes"), each from rest at ``q0``,
-    under goals ``goal`` (L, T) rad; every other argument is an (L,) array (SI units, see
-    the module docs). Semi-implicit Euler at ``h`` s with the damping implicit (as MuJoCo's
-    ``implicitfast``); Coulomb (+ Stribeck) friction holds the shaft while the drive is below
-    it and stops it rather than reversing it."""
+    under goals ``goal`` (L, T) rad; every other argument is an (L,) array or a scalar (SI
+    units, see the module docs). MuJoCo's ``implicitfast`` step at ``h`` s: the damping
+    implicit, the position advanced with the new velocity; the friction (Coulomb, plus
+    Stribeck) MuJoCo's soft friction loss with ``impedance`` and ``friction_damping`` 1/s
+    (:func:`soft_friction`)."""
     lanes, steps = goal.shape
     q = np.array(q0, dtype=float)
     w = np.zeros(lanes)
     out = np.empty((lanes, steps))
     a = h / inertia
     c = 1.0 / (1.0 + a * damping)
+    soft = impedance * inertia * friction_damping  # N·m·s/rad: the constraint's pull on the velocity
     use_stribeck = bool(np.any(stribeck > 0.0))
     lo, hi = -limit, limit
     for k in range(steps):
         out[:, k] = q
         drive = np.clip(kp * (goal[:, k] - q) - kd * w, lo, hi)
-        friction = coulomb + stribeck * np.exp(-np.abs(w / stribeck_velocity) ** stribeck_alpha) \
+        budget = coulomb + stribeck * np.exp(-np.abs(w / stribeck_velocity) ** stribeck_alpha) \
             if use_stribeck else coulomb
-        rest = w == 0.0
-        direction = np.sign(np.where(rest, drive, w))
-        w_new = (w + a * (drive - friction * direction)) * c
-        w_new[(rest & (np.abs(drive) <= friction)) | (~rest & (w_new * w < 0.0))] = 0.0
-        q += 0.5 * (w + w_new) * h
-        w = w_new
+        friction = np.clip(-(soft * w + impedance * (drive - damping * w)), -budget, budget)
+        w = (w + a * (drive + friction)) * c
+        q += w * h
     return out
 
 
@@ -237,7 +271,7 @@ def predict(joints: list[_Joint], params: list[list[PlantParams]]) -> list[np.nd
     h = joints[0].h
     steps = int(math.ceil(max(j.length for j in joints) / h + 1e-9)) + 1
     goal, q0, cols, owners = [], [], {k: [] for k in ("kp", "kd", "limit", "damping", "inertia", "coulomb",
-                                                        "stribeck", "vs", "alpha")}, []
+                                                        "stribeck", "vs", "alpha", "imp", "fd")}, []
     for ji, (joint, plist) in enumerate(zip(joints, params)):
         kn = joint.known
         for pi, p in enumerate(plist):
@@ -248,13 +282,14 @@ def predict(joints: list[_Joint], params: list[list[PlantParams]]) -> list[np.nd
             for key, value in (("kp", p.p_scale * kn.kp), ("kd", kn.kd), ("limit", kn.torque_limit),
                                ("damping", kn.back_emf + p.viscous), ("inertia", p.inertia),
                                ("coulomb", p.coulomb), ("stribeck", p.stribeck),
-                               ("vs", kn.stribeck_velocity), ("alpha", kn.stribeck_alpha)):
+                               ("vs", kn.stribeck_velocity), ("alpha", kn.stribeck_alpha),
+                               ("imp", kn.friction_impedance), ("fd", kn.friction_damping)):
                 cols[key].append(np.full(n, value))
             owners.append((ji, pi, n))
     arrays = {k: np.concatenate(v) for k, v in cols.items()}
     q = simulate_lanes(np.concatenate(goal), np.concatenate(q0), arrays["kp"], arrays["kd"], arrays["limit"],
                        arrays["damping"], arrays["inertia"], arrays["coulomb"], arrays["stribeck"], arrays["vs"],
-                       arrays["alpha"], h)
+                       arrays["alpha"], h, arrays["imp"], arrays["fd"])
     out = [[None] * len(plist) for plist in params]
     row = 0
     for ji, pi, n in owners:
@@ -268,8 +303,14 @@ def predict(joints: list[_Joint], params: list[list[PlantParams]]) -> list[np.nd
 STARTS = ((1.0, 1.0), (4.0, 0.25), (0.25, 4.0))
 
 
+#: LM stops when a step lowers the cost by less than this fraction. The valley along which
+#: inertia, friction and the P scale trade off is long and shallow: a looser test (1e-4)
+#: stopped fits a few percent short of the minimum.
+CONVERGED = 1e-6
+
+
 def fit(problems: list[tuple[list[Segment], KnownServo, PlantParams]], *, stribeck: bool = False,
-        iterations: int = 25, h: float = FIT_STEP, starts=STARTS, latency_grid: bool = True) -> list[FitResult]:
+        iterations: int = 60, h: float = FIT_STEP, starts=STARTS, latency_grid: bool = True) -> list[FitResult]:
     """Levenberg-Marquardt on the output error, one independent fit per joint
     (``problems``: (segments, known, initial guess) each) from each of ``starts``
     (Coulomb, viscous multipliers of the guess); the best end point per joint wins.
@@ -318,40 +359,39 @@ def _fit(problems, *, stribeck: bool, iterations: int, h: float) -> list[FitResu
     lam = [1e-2] * len(joints)
     done = [False] * len(joints)
     costs = [math.inf] * len(joints)
-    first = None
+    first = [None] * len(joints)
     it = 0
     scales = (0.1, 1.0, 10.0)
     for it in range(1, iterations + 1):
-        cands = [[x] + [x + steps[i] * np.eye(n)[i] for i in range(n)] for x in xs]
-        preds = predict(joints, [[_from_x(c, fields, b) for c in cs] for cs, b in zip(cands, bases)])
-        if first is None:
-            first = [p[0] for p in preds]
+        active = [ji for ji in range(len(joints)) if not done[ji]]
+        cands = [[xs[ji]] + [xs[ji] + steps[i] * np.eye(n)[i] for i in range(n)] for ji in active]
+        preds = predict([joints[ji] for ji in active],
+                        [[_from_x(c, fields, bases[ji]) for c in cs] for ji, cs in zip(active, cands)])
         trials = []
-        for ji, (joint, pred) in enumerate(zip(joints, preds)):
-            r = (pred - joint.meas) * joint.weights
+        for ji, pred in zip(active, preds):
+            if first[ji] is None:
+                first[ji] = pred[0]
+            r = (pred - joints[ji].meas) * joints[ji].weights
             costs[ji] = float(r[0] @ r[0])
             jac = ((r[1:] - r[0]) / steps[:, None]).T
             jtj, jtr = jac.T @ jac, jac.T @ r[0]
             tr = []
             for scale in scales:
                 a = jtj + lam[ji] * scale * np.diag(np.diag(jtj) + 1e-12)
-                dx = np.clip(-np.linalg.solve(a, jtr), -1.0, 1.0)
-                dx[np.array(fields) == "latency"] *= 5.0
-                tr.append(xs[ji] + dx)
+                tr.append(xs[ji] + np.clip(-np.linalg.solve(a, jtr), -1.0, 1.0))
             trials.append(tr)
-        tpreds = predict(joints, [[_from_x(c, fields, b) for c in tr] for tr, b in zip(trials, bases)])
-        for ji, (joint, tp) in enumerate(zip(joints, tpreds)):
-            if done[ji]:
-                continue
-            rt = (tp - joint.meas) * joint.weights
+        tpreds = predict([joints[ji] for ji in active],
+                         [[_from_x(c, fields, bases[ji]) for c in tr] for ji, tr in zip(active, trials)])
+        for ji, tr, tp in zip(active, trials, tpreds):
+            rt = (tp - joints[ji].meas) * joints[ji].weights
             tc = np.einsum("pm,pm->p", rt, rt)
             best = int(np.argmin(tc))
             if tc[best] < costs[ji]:
                 gain = (costs[ji] - tc[best]) / costs[ji]
-                xs[ji] = trials[ji][best]
+                xs[ji] = tr[best]
                 lam[ji] = max(lam[ji] * scales[best] * 0.3, 1e-7)
                 costs[ji] = float(tc[best])
-                done[ji] = gain < 1e-4
+                done[ji] = gain < CONVERGED
             else:
                 lam[ji] *= 100.0
                 done[ji] = lam[ji] > 1e6
