@@ -19,8 +19,7 @@ import pytest
 from quatgimbal import config
 from quatgimbal.cli import main
 from quatgimbal.cli.identify import friction_constraints, load_inertias
-from quatgimbal.cli.plot import read_run
-from quatgimbal.control.experiments import identification_config
+from quatgimbal.control.experiments import TimedGimbal, identification_config
 from quatgimbal.servo import RAD_PER_TICK, SERVO_SPECS
 from quatgimbal.servo.identify import known_servo, simulate_lanes
 from quatgimbal.sim.backend import SimGimbal
@@ -71,20 +70,47 @@ def _wait_for_servos(port: str, capsys, timeout: float = 30.0) -> None:
     assert found, "the emulated servos never answered a scan"
 
 
-def _replay(cfg_path: Path, t, cmd, start) -> np.ndarray:
-    """The simulator under the twin run's own commands at their tick times (a real-time run
-    on a busy machine may have skipped ticks): the positions it reads at those ticks."""
+def _held_out_run(cfg_path: Path, port: str, out: Path) -> dict:
+    """``quatgimbal run HELD_OUT`` as the CLI plays it (control.loop.run at 200 Hz, with its
+    record in ``out``), timed tick by tick as identify times its runs (``TimedGimbal``):
+    the backend's clock when each tick read the joints (``t_meas``) and sent its command
+    (``t_cmd``), s, with ``cmd`` and ``meas`` (rad, config order) and the tick's nominal
+    time ``t`` (the record's, 0 where the trajectory starts). On a busy machine a tick
+    reads up to a period after ``t``, and the joints move at up to 0.24°/ms."""
+    from quatgimbal.backends import open_gimbal
+    from quatgimbal.config import load_trajectory
+    from quatgimbal.control.loop import run
+    from quatgimbal.kinematics import Chain
+
+    cfg = config.load(cfg_path)
+    chain = Chain.from_config(cfg)
+    rows = []
+    with open_gimbal(cfg, port=port) as gimbal:
+        timed = TimedGimbal(gimbal)
+
+        def observe(tick_t, state, cmd):  # after the tick's command
+            rows.append((tick_t, timed.read_time, timed.command_time, *cmd, *state.positions))
+
+        run(load_trajectory(HELD_OUT, chain=chain), timed, chain, 200.0, out=out, config=cfg, observers=[observe])
+    data = np.array(rows)
+    n = len(cfg.joints)
+    return {"t": data[:, 0], "t_meas": data[:, 1], "t_cmd": data[:, 2], "cmd": data[:, 3:3 + n], "meas": data[:, 3 + n:]}
+
+
+def _replay(cfg_path: Path, held_out: dict) -> np.ndarray:
+    """The simulator under the twin run's own commands, each sent when the run sent it,
+    read when the run read the twin: the positions it reads."""
+    t0 = held_out["t_meas"][0]
     out = []
-    with SimGimbal(config.load(cfg_path), initial_positions=start) as g:
-        for tick, goal in zip(t - t[0], cmd):
-            g.wait_until(tick)
+    with SimGimbal(config.load(cfg_path), initial_positions=held_out["meas"][0]) as g:
+        for t_meas, t_cmd, goal in zip(held_out["t_meas"] - t0, held_out["t_cmd"] - t0, held_out["cmd"]):
+            g.wait_until(t_meas)
             out.append(g.read().positions)
+            g.wait_until(t_cmd)
             g.command(goal)
     return np.array(out)
 
 
-@pytest.mark.xfail(strict=False, reason="not yet reliable on a loaded 2-core machine: the real-time runs on the "
-                   "emulator sometimes fit Coulomb friction outside 10% (issue 14 stays open until it holds)")
 @pytest.mark.parametrize("twin", list(TWINS))
 def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin, capsys):
     truth = TWINS[twin]
@@ -95,8 +121,7 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     proc, port = start_emulator("--config", str(twin_cfg))
     try:
         _wait_for_servos(port, capsys)  # the held-out run first, on the twin as its config starts it; then identify
-        assert main(["run", HELD_OUT, "--config", str(host_cfg), "--port", port, "--out",
-                     str(tmp_path / "held-out")]) == 0
+        held_out = _held_out_run(host_cfg, port, tmp_path / "held-out")
         # the twins' friction is M1 (no Stribeck term): fit that model, as a user who knows it would;
         # "auto" can take a Stribeck term for the emulator's timing jitter and split Coulomb with it
         assert main(["identify", "--config", str(host_cfg), "--port", port, "--out", str(tmp_path / "id"),
@@ -107,6 +132,8 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     identified = tomllib.loads((tmp_path / "id/servo-params.toml").read_text())
     assert (tmp_path / "id/report.png").stat().st_size > 10_000
     for joint in ("pan", "tilt"):
+        print(f"{twin} {joint}: " + ", ".join(f"{key} {identified[joint][key]:.4g} ({identified[joint][key] / truth[key] - 1:+.1%})"
+                                          for key in FITTED))
         for key in FITTED:
             got, want = identified[joint][key], truth[key]
             assert got == pytest.approx(want, rel=0.10), f"{twin} {joint}.{key}: {got:.4g}, truth {want:.4g}\n{out}"
@@ -117,15 +144,10 @@ def test_identify_recovers_a_far_twin_and_predicts_a_held_out_run(tmp_path, twin
     (tmp_path / "servo-params.toml").write_text((tmp_path / "id/servo-params.toml").read_text())
     before_cfg = _with_params(SIM, tmp_path / "sim-before.toml", None, f"latency_s = {latency:.4f}\n")
     after_cfg = _with_params(SIM, tmp_path / "sim-after.toml", "servo-params.toml", f"latency_s = {latency:.4f}\n")
-    names = config.load(after_cfg).joint_names
-    run = read_run(tmp_path / "held-out")
-    t = run["t"]
-    cmd = np.column_stack([run[f"cmd_{n}_rad"] for n in names])
-    q_twin = np.column_stack([run[f"meas_{n}_rad"] for n in names])
+    q_twin, moving = held_out["meas"], held_out["t"] >= 0.0
     rms = {}
     for label, cfg in (("before", before_cfg), ("after", after_cfg)):
-        q_sim = _replay(cfg, t, cmd, q_twin[0])
-        moving = t >= 0.0
+        q_sim = _replay(cfg, held_out)
         rms[label] = np.degrees(np.sqrt(np.mean((q_sim[moving] - q_twin[moving]) ** 2, axis=0)))
     print(f"{twin}: held-out prediction RMS per joint (deg): before {rms['before'].round(3).tolist()}, "
           f"after {rms['after'].round(3).tolist()}")

@@ -26,8 +26,8 @@ class JointRecord:
     """One joint's experiment: ``t`` (N,) s, the ticks from the programme's start;
     ``cmd`` (N,) rad sent at gimbal time ``t_cmd`` (N,) s, ``meas`` (N,) rad read at
     gimbal time ``t_meas`` (N,) s (before that tick's command; the backend's own clock, so
-    a late tick is placed where it really was); ``parts`` [(name, t_start, t_end)] in
-    programme time; ``folder`` the run record (or None)."""
+    a late tick is placed where it really was: see :class:`TimedGimbal`); ``parts``
+    [(name, t_start, t_end)] in programme time; ``folder`` the run record (or None)."""
 
     joint: str
     index: int
@@ -38,6 +38,38 @@ class JointRecord:
     t_cmd: np.ndarray
     t_meas: np.ndarray
     folder: Path | None = None
+
+
+class TimedGimbal:
+    """A gimbal whose readings and commands are timed on its own clock (``now()``, s):
+    ``read_time`` of the last ``read()`` (the middle of the call) and ``command_time`` of
+    the last ``command()`` (when it returned: the goals are on their way). Everything else
+    is the wrapped gimbal's.
+
+    Why: a tick's nominal time is not when it ran (on a busy machine it starts late), its
+    record row and observers run after the command, and a reading's ``t`` is taken before
+    the request while the servos sample it some time before their reply arrives. On the
+    emulator under load a read of two servos took 2.3 ms on average (1 % over 8 ms): the
+    middle of the call halves the worst error of either end and fitted the twin with the
+    smallest residual (0.10° RMS against 0.13° from the start of the call)."""
+
+    def __init__(self, gimbal):
+        self._gimbal = gimbal
+        self.read_time = math.nan
+        self.command_time = math.nan
+
+    def __getattr__(self, name):
+        return getattr(self._gimbal, name)
+
+    def read(self):
+        before = self._gimbal.now()
+        state = self._gimbal.read()
+        self.read_time = 0.5 * (before + self._gimbal.now())
+        return state
+
+    def command(self, positions, velocities=None):
+        self._gimbal.command(positions, velocities)
+        self.command_time = self._gimbal.now()
 
 
 def home_angles(cfg) -> np.ndarray:
@@ -137,12 +169,14 @@ def play_joint(gimbal, chain, cfg, index: int, t, angle, parts, *, out: Path | N
     angles = np.repeat(home_angles(cfg)[None, :], len(t), axis=0)
     angles[:, index] = angle
     traj = sampled_joint_trajectory(np.asarray(t, float), angles, chain.forward(angles), chain.names)
-    rows: list[tuple[float, float, float, float, float]] = []
+    timed = TimedGimbal(gimbal)
+    rows: list[tuple[float, ...]] = []
 
-    def observe(tick_t, state, cmd):  # called right after the tick's command
-        rows.append((tick_t, float(cmd[index]), float(state.positions[index]), gimbal.now(), state.t))
+    def observe(tick_t, state, cmd):  # called after the tick's command (and its record row)
+        rows.append((tick_t, float(cmd[index]), float(state.positions[index]), timed.command_time,
+                     timed.read_time))
 
-    run(traj, gimbal, chain, rate_hz, out=out, config=cfg, observers=[observe], progress=progress,
+    run(traj, timed, chain, rate_hz, out=out, config=cfg, observers=[observe], progress=progress,
         extra_summary={"experiment": {"joint": chain.names[index], "parts": parts}})
     data = np.array(rows)
     data = data[data[:, 0] >= -1e-9]
