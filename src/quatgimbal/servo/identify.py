@@ -222,7 +222,8 @@ def simulate_lanes(goal, q0, kp, kd, limit, damping, inertia, coulomb, stribeck,
     """Positions (L, T) rad of L independent joints ("lanes"), each from rest at ``q0``,
     under goals ``goal`` (L, T) rad; every other argument is an (L,) array or a scalar (SI
     units, see the module docs). MuJoCo's ``implicitfast`` step at ``h`` s: the damping
-    implicit, the position advanced with the new velocity; the friction (Coulomb, plus
+    implicit (the D term ``kd`` explicit: identification runs with D 0), the position
+    advanced with the new velocity; the friction (Coulomb, plus
     Stribeck) MuJoCo's soft friction loss with ``impedance`` and ``friction_damping`` 1/s
     (:func:`soft_friction`)."""
     lanes, steps = goal.shape
