@@ -36,3 +36,13 @@ def write_section(name: str, markdown: str) -> None:
     text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
     RESULTS.write_text(text)
     print(markdown)
+
+
+def cleared(folder):
+    """``folder`` emptied of an earlier run's record (a record folder holds one run, and a
+    benchmark repeats its run); None stays None."""
+    import shutil
+
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+    return folder

@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from _results import machine, write_section  # noqa: E402
+from _results import cleared, machine, write_section  # noqa: E402
 
 from quatgimbal import quaternion as quat  # noqa: E402
 from quatgimbal.logs import OrientationLog, prepare, read_log  # noqa: E402
@@ -173,11 +173,11 @@ def bench_replay_in_simulator():
 
     def payload_loop(out):
         with SimGimbal(cfg) as gimbal:
-            run(joint_traj, gimbal, chain, SIM_RATE_HZ, out=out, config=cfg)
+            run(joint_traj, gimbal, chain, SIM_RATE_HZ, out=cleared(out), config=cfg)
 
     def base_run(out, hold):
         with SimGimbal(cfg) as gimbal:
-            stabilize.run_base(gimbal, cfg, base_path, SIM_RATE_HZ, hold=hold, out=out)
+            stabilize.run_base(gimbal, cfg, base_path, SIM_RATE_HZ, hold=hold, out=cleared(out))
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -190,10 +190,10 @@ def bench_replay_in_simulator():
             ("payload: read + prepare + spline + limits (slow)", plan),
             ("payload: control loop + record", lambda: payload_loop(tmp / "loop")),
             ("plot.png of that record (matplotlib)", lambda: plot_run(tmp / "loop")),
-            (payload_cli, lambda: _cli(["replay", *common, "--out", str(tmp / "cli")])),
+            (payload_cli, lambda: _cli(["replay", *common, "--out", str(tmp / "cli"), "--force"])),
             ("base: stabilized run + record", lambda: base_run(tmp / "stab", False)),
             ("base: unstabilized run + record", lambda: base_run(tmp / "hold", True)),
-            (base_cli, lambda: _cli(["replay", *common, "--mode", "base", "--out", str(tmp / "cli_base")])),
+            (base_cli, lambda: _cli(["replay", *common, "--mode", "base", "--out", str(tmp / "cli_base"), "--force"])),
         ]
         for _, fn in cases:  # warm-up: imports, MuJoCo model compile, matplotlib fonts
             fn()

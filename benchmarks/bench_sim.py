@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _results import machine, write_section  # noqa: E402
+from _results import cleared, machine, write_section  # noqa: E402
 
 import quatgimbal.sim  # noqa: E402,F401
 from quatgimbal import config  # noqa: E402
@@ -166,7 +166,7 @@ def _closed_loop(cfg, chain, joint_traj, rate: float, lead: int, out: Path):
     for _ in range(3):
         with SimGimbal(cfg) as g:
             t0 = time.perf_counter()
-            result = run(joint_traj, g, chain, rate, out=out, config=cfg)  # the sample one tick ahead
+            result = run(joint_traj, g, chain, rate, out=cleared(out), config=cfg)  # the sample one tick ahead
             walls.append(time.perf_counter() - t0)
     return statistics.median(walls), result
 
@@ -179,7 +179,7 @@ def _demo_wall_time(*args) -> float:
     walls = []
     for _ in range(3):
         t0 = time.perf_counter()
-        subprocess.run([str(exe), "demo", "--out", "/tmp/quatgimbal-bench-demo", *args], cwd=root, check=True,
+        subprocess.run([str(exe), "demo", "--out", "/tmp/quatgimbal-bench-demo", "--force", *args], cwd=root, check=True,
                        stdout=subprocess.DEVNULL)
         walls.append(time.perf_counter() - t0)
     return statistics.median(walls)

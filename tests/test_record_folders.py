@@ -78,3 +78,18 @@ def test_two_runs_in_parallel_on_one_folder_one_refused(tmp_path):
     assert refused.count("\n") == 1 and f"{out}:" in refused and "Traceback" not in refused
     rows = (out / "run.csv").read_text().splitlines()
     assert len({len(r.split(",")) for r in rows}) == 1  # one writer: no interleaved rows
+
+
+def test_a_base_replay_run_twice_with_force_replaces_both_its_records(tmp_path, capsys):
+    """replay --mode base writes two records (the stabilized run in --out, the unstabilized
+    one in --out/unstabilized): a second run is refused for both, and --force replaces both."""
+    log = ROOT / "tests" / "fixtures" / "logs" / "table_wxyz.csv"
+    argv = ["replay", str(log), "--frame", "FLU->ENU", "--mode", "base", "--config", "sim-pan-tilt",
+            "--out", str(tmp_path / "base")]
+    assert main(argv) == 0
+    first = (tmp_path / "base" / "unstabilized" / "run.csv").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(argv) == 2 and "pass --force" in capsys.readouterr().err
+    assert main([*argv, "--force"]) == 0, capsys.readouterr().err
+    assert (tmp_path / "base" / "unstabilized" / "run.csv").stat().st_mtime_ns != first
+    assert (tmp_path / "base" / "summary.json").exists()

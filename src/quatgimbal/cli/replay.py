@@ -130,9 +130,13 @@ def replay_base(args, cfg, path, out: Path, policy: str, extra_summary: dict) ->
         raise ConfigError(f"{cfg.path}: --mode base needs the simulator (the log moves the gimbal's base); this "
                           f"config has backend.kind = {cfg.backend.kind!r}. Use a sim config, e.g. "
                           f"configs/sim-3axis.toml, or --mode payload")
+    from ..control.record import prepare_folder
+
     chain = Chain.from_config(cfg)
     n = chain.n
     runs = {}
+    # the unstabilized run's own record in out/unstabilized: refused or replaced as out itself was
+    prepare_folder(out / "unstabilized", force=getattr(args, "force", False))
 
     def with_comparison(run: BaseRun) -> dict:
         stabilization = comparison(runs.get("unstabilized", run), run, args.stabilize, n == 2)
