@@ -472,3 +472,15 @@ def test_invalid_euler_sequence(seq):
         Q.from_euler(seq, [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match=r"^seq: "):
         Q.to_euler(Q.identity(), seq)
+
+
+def test_to_euler_floats_is_to_euler_as_plain_floats():
+    """The hot-path form gives the same bits as ``to_euler`` and raises the same errors."""
+    rng = np.random.default_rng(7)
+    for q in rng.normal(size=(50, 4)):
+        for seq in ("ZYX", "zxz", "ZXY"):
+            got = Q.to_euler_floats(tuple(q.tolist()), seq)
+            assert type(got) is tuple and all(type(a) is float for a in got)
+            assert [a.hex() for a in got] == [a.hex() for a in Q.to_euler(q, seq).tolist()]
+    with pytest.raises(ValueError):
+        Q.to_euler_floats((0.0, 0.0, 0.0, 0.0), "ZYX")

@@ -15,8 +15,12 @@ import numpy as np
 
 
 def floats(v):
-    """``v`` as plain floats where it is an array (its ``tolist()``); anything else as it is."""
-    return v.tolist() if type(v) is np.ndarray else v
+    """``v`` as a sequence of plain floats: a tuple or list as it is, an array's ``tolist()``,
+    any other iterable as a list."""
+    kind = type(v)
+    if kind is tuple or kind is list:
+        return v
+    return v.tolist() if hasattr(v, "tolist") else list(v)
 
 
 def qmul(p, q) -> tuple:

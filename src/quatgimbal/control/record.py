@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import RecordError
+from .fastmath import floats
 
 QUAT = ("qx", "qy", "qz", "qw")
 
@@ -122,10 +123,10 @@ class RunRecord:
         """Append one tick and flush it to the operating system (a killed process loses
         nothing already written). ``tracked`` (default ``t >= 0``): the tick counts in the
         error statistics; ``base_q``, ``mode``, ``source_t``: see the module doc."""
-        truth = (self._no_truth if truth_q is None else _floats(truth_q)) if self.with_truth else ()
+        truth = (self._no_truth if truth_q is None else floats(truth_q)) if self.with_truth else ()
         last = (source_t,) if self.with_source_t else ()
-        values = (t, *_floats(target_q), *_floats(cmd), *_floats(meas), *_floats(meas_q), error_deg, *truth,
-                  *_floats(base_q), mode, *last)
+        values = (t, *floats(target_q), *floats(cmd), *floats(meas), *floats(meas_q), error_deg, *truth,
+                  *floats(base_q), mode, *last)
         self._put(self._row % values)
         self.ticks += 1
         if (t >= 0.0) if tracked is None else tracked:
@@ -220,13 +221,6 @@ def unique_folder(parent, stem: str) -> Path:
         return folder
     raise AssertionError("unreachable")
 
-
-def _floats(values):
-    """``values`` as a sequence of plain floats: a tuple or list as it is, an array's ``tolist()``."""
-    kind = type(values)
-    if kind is tuple or kind is list:
-        return values
-    return values.tolist() if hasattr(values, "tolist") else list(values)
 
 
 def _jsonable(value):

@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from .fastmath import floats
+
 #: fraction of the rate limit a target velocity may ask for (Ruckig rejects a target
 #: velocity at or beyond the limit; the margin leaves room to correct a position error)
 TARGET_RATE_MARGIN = 0.95
@@ -187,7 +189,7 @@ class SetpointFilter:
         limit shapes the motion."""
         inp = self._inp
         p = inp.current_position
-        tp, tv, ta = _floats(target), _floats(rates), _floats(accels)
+        tp, tv, ta = floats(target), floats(rates), floats(accels)
         scale = 1.0 if self._near else 0.5  # hysteresis: back to tracking only when well within
         self._near = near = _within(tp, p, self.far_position, scale)
         if not near:  # far: to the target's position, time-optimally (a run-up to its
@@ -251,11 +253,6 @@ class SetpointFilter:
         other = SetpointFilter(self.n, self.dt, np.stack([self.lo, self.hi], axis=1), self.vmax, self.amax, self.jmax)
         other.reset(*self.state)
         return other
-
-
-def _floats(values) -> list:
-    """``values`` (rad, rad/s or rad/s² per joint) as a list of plain floats."""
-    return values.tolist() if hasattr(values, "tolist") else list(values)
 
 
 def _within(target, position, far, scale: float) -> bool:

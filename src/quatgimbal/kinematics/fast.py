@@ -63,8 +63,8 @@ class FastPaths:
 
     def _fast_inverse(self, q, near, max_jump):
         """One quaternion (a float64 array (4,), or a tuple or list of 4 floats or numpy
-        float64 scalars, as the control loop's plain-Python math makes them); None hands over to the batch path
-        (lock, limits, anything else)."""
+        float64 scalars, as the control loop's plain-Python math makes them); None hands
+        over to the batch path (lock, limits, anything else)."""
         kind = type(q)
         if kind is np.ndarray:
             if q.shape != (4,) or q.dtype is not _F64:

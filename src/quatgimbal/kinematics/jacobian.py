@@ -91,7 +91,6 @@ class Rates:
         coords = np.einsum("...ij,...i->...j", u, omega) * gain
         return np.einsum("...ji,...j->...i", vt, coords)
 
-
     def _rates2_well_conditioned(self, thetas: list, omega: list, min_eigenvalue: float):
         """The 2-axis least-squares rates for one pose in plain Python, or None when the
         projected Jacobian's smallest singular value² is below ``min_eigenvalue`` (then
@@ -103,23 +102,26 @@ class Rates:
         enter); ``G``'s smallest eigenvalue is the smallest singular value², so above
         ``damping²`` this is exactly what the damped SVD formula gives.
         """
-        (a1x, a1y, a1z), (a2x, a2y, a2z) = self._axes_py
+        a1, a2 = self._axes_py
         h = 0.5 * thetas[0]
-        sh, w = math.sin(h), math.cos(h)
-        x, y, z = a1x * sh, a1y * sh, a1z * sh
-        tx, ty, tz = 2.0 * (y * a2z - z * a2y), 2.0 * (z * a2x - x * a2z), 2.0 * (x * a2y - y * a2x)
-        c2 = (a2x + w * tx + y * tz - z * ty, a2y + w * ty + z * tx - x * tz, a2z + w * tz + x * ty - y * tx)
-        qx, qy, qz, qw = self._forward_single(thetas)
-        fx, fy, fz = self._forward_axis_py
-        tx, ty, tz = 2.0 * (qy * fz - qz * fy), 2.0 * (qz * fx - qx * fz), 2.0 * (qx * fy - qy * fx)
-        d = (fx + qw * tx + qy * tz - qz * ty, fy + qw * ty + qz * tx - qx * tz, fz + qw * tz + qx * ty - qy * tx)
-        p1, p2 = (_minus_along((a1x, a1y, a1z), d), _minus_along(c2, d))
+        sh = math.sin(h)
+        c2 = _rotate((a1[0] * sh, a1[1] * sh, a1[2] * sh, math.cos(h)), a2)  # joint 2's axis in the base
+        d = _rotate(self._forward_single(thetas), self._forward_axis_py)
+        p1, p2 = _minus_along(a1, d), _minus_along(c2, d)
         g11, g12, g22 = _dot(p1, p1), _dot(p1, p2), _dot(p2, p2)
         if not 0.5 * (g11 + g22 - math.hypot(g11 - g22, 2.0 * g12)) >= min_eigenvalue:
             return None
         b1, b2 = _dot(p1, omega), _dot(p2, omega)
         det = g11 * g22 - g12 * g12
         return np.array(((g22 * b1 - g12 * b2) / det, (g11 * b2 - g12 * b1) / det))
+
+
+def _rotate(q, v) -> tuple:
+    """``v`` (3,) turned by the unit quaternion ``q`` (x, y, z, w), plain floats."""
+    x, y, z, w = q
+    vx, vy, vz = v
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
 def _dot(u, v) -> float:

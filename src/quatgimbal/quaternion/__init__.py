@@ -42,13 +42,13 @@ from __future__ import annotations
 
 from ._algebra import conjugate, identity, inverse, multiply, norm, normalize, rotate
 from ._axis import exp, from_axis_angle, from_rotvec, from_two_vectors, log, to_axis_angle, to_rotvec
-from ._convert import from_euler, from_matrix, from_wxyz, to_euler, to_matrix, to_wxyz
+from ._convert import from_euler, from_matrix, from_wxyz, to_euler, to_euler_floats, to_matrix, to_wxyz
 from ._interp import angle_between, canonical, make_continuous, slerp
 from ._scalar import MATRIX_ATOL  # noqa: F401 (public: from_matrix's default tolerance)
 
 __all__ = [
     "identity", "multiply", "conjugate", "inverse", "norm", "normalize", "rotate",
     "from_two_vectors", "from_axis_angle", "to_axis_angle", "from_rotvec", "to_rotvec",
-    "exp", "log", "to_matrix", "from_matrix", "from_euler", "to_euler", "slerp",
+    "exp", "log", "to_matrix", "from_matrix", "from_euler", "to_euler", "to_euler_floats", "slerp",
     "angle_between", "canonical", "make_continuous", "from_wxyz", "to_wxyz",
 ]

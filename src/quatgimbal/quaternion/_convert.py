@@ -105,16 +105,32 @@ def to_euler(q, seq: str, degrees: bool = False) -> np.ndarray:
     first carries the whole turn (scipy's rule), so ``from_euler`` of the result is
     still the same rotation.
     """
+    single = _to_euler_single(q, seq, degrees)
+    if single is not None:
+        return _array(single)
     axes, extrinsic = _euler.parse_sequence(seq)
-    s = _single(q)
-    if s is not None and _MIN_NORM2 <= s[0] * s[0] + s[1] * s[1] + s[2] * s[2] + s[3] * s[3] < _INF:
-        a, b, c = _euler.to_euler_single(s, axes, extrinsic)
-        if degrees:
-            a, b, c = math.degrees(a), math.degrees(b), math.degrees(c)
-        return _array((a, b, c))
     q, _ = _as_rotation(q, "q")
     angles = _euler.to_euler(q, axes, extrinsic)
     return np.degrees(angles) if degrees else angles
+
+
+def to_euler_floats(q, seq: str, degrees: bool = False) -> tuple[float, float, float]:
+    """:func:`to_euler` of one quaternion as a tuple of plain floats (the same bits, the
+    same validation and errors), without the array: for a loop's hot path."""
+    single = _to_euler_single(q, seq, degrees)
+    return single if single is not None else tuple(to_euler(q, seq, degrees).tolist())
+
+
+def _to_euler_single(q, seq: str, degrees: bool):
+    """The angles of one finite nonzero quaternion in plain floats; None for anything else."""
+    axes, extrinsic = _euler.parse_sequence(seq)
+    s = _single(q)
+    if s is None or not _MIN_NORM2 <= s[0] * s[0] + s[1] * s[1] + s[2] * s[2] + s[3] * s[3] < _INF:
+        return None
+    a, b, c = _euler.to_euler_single(s, axes, extrinsic)
+    if degrees:
+        a, b, c = math.degrees(a), math.degrees(b), math.degrees(c)
+    return a, b, c
 
 
 

@@ -198,7 +198,7 @@ class ServoModel:
         Present Position every 1 ms and sets the PWM; the shaft (inertia ``armature +
         load_inertia``) integrates ``clamp(PWM)·stall/885 − (K²/R + viscous)·ω −
         friction + load`` with steps of ``plant_step`` s, the damping implicitly."""
-        spec, g = self.spec, self.gains
+        spec = self.spec
         inertia = spec.armature + self.load_inertia
         per_pwm = spec.stall_torque / PWM_FULL_SCALE
         while self._t < t - 1e-12:

@@ -38,8 +38,6 @@ _REALTIME_RESYNC = 0.1  # s behind the wall clock after which pacing restarts fr
 _VIEWER_PERIOD = 1.0 / 60.0  # s of wall time between viewer refreshes
 _PER_VELOCITY_UNIT = 1.0 / VELOCITY_UNIT  # (rad/s)⁻¹: rad/s -> 0.229 rev/min steps
 _NO_RATES = (0.0, 0.0, 0.0)  # rad/s: a base holding still
-# pitch (rad) within this of ±90° is left to quat.to_euler: its gimbal-lock rule and warning
-_NEAR_LOCK = 1e-6
 
 
 def _rint(x: float) -> float:
@@ -76,34 +74,19 @@ def _vector3(v) -> list[float]:
     return c if c is not None else np.asarray(v, dtype=np.float64).reshape(3).tolist()
 
 
-def _wrap(angle: float) -> float:
-    """Into [−π, π] by one turn, as quat.to_euler does."""
-    if angle < -math.pi:
-        return angle + 2.0 * math.pi
-    if angle > math.pi:
-        return angle - 2.0 * math.pi
-    return angle
-
-
 def _zyx_angles(q) -> tuple[float, float, float]:
     """(yaw, pitch, roll) in rad: the Z-Y-X Euler angles of the orientation ``q`` (x, y, z,
-    w, any nonzero norm), bit for bit ``quat.to_euler(quat.normalize(q), "ZYX")``, in plain
-    floats (numpy costs microseconds on one quaternion). Near the lock and for anything
-    unusual (zero norm, NaN, a batch) the quaternion module itself answers (or raises)."""
+    w, any nonzero norm): ``quat.to_euler(quat.normalize(q), "ZYX")`` in plain floats
+    (numpy costs microseconds on one quaternion). Anything unusual (zero norm, NaN, a
+    batch) goes to the quaternion module's own checks."""
     f = _floats(q, 4)
     if f is not None:
         x, y, z, w = f
         n2 = x * x + y * y + z * z + w * w
         if 1e-12 < n2 < 1e12:
-            k = 1.0 / math.sqrt(n2)
-            x, y, z, w = x * k, y * k, z * k, w * k
-            # quat.to_euler's method for intrinsic Z-Y-X (the axes x, y, z; sign +1)
-            a, b, c, d = w - y, x + z, y + w, z - x
-            middle = 2.0 * math.atan2(math.hypot(c, d), math.hypot(a, b))
-            if _NEAR_LOCK < middle < math.pi - _NEAR_LOCK:
-                half_sum, half_diff = math.atan2(b, a), math.atan2(d, c)
-                return _wrap(half_sum + half_diff), middle - 0.5 * math.pi, _wrap(half_sum - half_diff)
-    return tuple(quat.to_euler(quat.normalize(np.asarray(q, dtype=np.float64)), "ZYX").tolist())
+            k = 1.0 / math.sqrt(n2)  # as quat.normalize does for one quaternion
+            return quat.to_euler_floats((x * k, y * k, z * k, w * k), "ZYX")
+    return quat.to_euler_floats(quat.normalize(np.asarray(q, dtype=np.float64)), "ZYX")
 
 
 class SimGimbal(Gimbal):

@@ -64,16 +64,13 @@ class Warp:
         return self.evaluate(np.asarray(t, dtype=float))[0]
 
 
-def sampled(tau, angles, warp: "Warp", rate_hz: float):
-    """The warp at the control rate: new times t, (τ, dτ/dt, d²τ/dt²) there, and the
-    planning path's joint angles interpolated at those τ (the guide of the final IK)."""
+def sampled(warp: "Warp", rate_hz: float):
+    """The warp at the control rate: new times t and (τ, dτ/dt, d²τ/dt²) there."""
     t = sample_times(warp.duration, rate_hz)
-    tau_t, tau_rate, tau_accel = warp.evaluate(t)
-    guide = np.stack([np.interp(tau_t, tau, angles[:, j]) for j in range(angles.shape[1])], axis=1)
-    return t, tau_t, tau_rate, tau_accel, guide
+    return (t, *warp.evaluate(t))
 
 
-def jerk_limited_warp(tau, angles, d1, d2, x, jmax, rate_hz: float):
+def jerk_limited_warp(tau, d1, d2, x, jmax, rate_hz: float):
     """The warp of ``x`` (the time-optimal (dτ/dt)²) with each slowdown smoothed just
     enough (:func:`_smoothed_slowdowns`) that the jerk the warp adds is within ``jmax``
     (rad/s³) at every sample; unchanged where nothing is slowed or no jerk limit is set.
@@ -82,11 +79,11 @@ def jerk_limited_warp(tau, angles, d1, d2, x, jmax, rate_hz: float):
     samples pass (:func:`_warp_jerk_within`)."""
     warp = Warp(tau, x)
     if not np.isfinite(jmax).any() or float(np.min(x)) >= 1.0 - SLOW_TOL or float(np.min(x)) <= 0.0:
-        return (warp, *sampled(tau, angles, warp, rate_hz))
+        return (warp, *sampled(warp, rate_hz))
     smooth, window = _smoothed_slowdowns(tau, d1, d2, x, jmax)
     for _ in range(_JERK_WIDENINGS + 1):
         warp = Warp(tau, smooth)
-        samples = sampled(tau, angles, warp, rate_hz)
+        samples = sampled(warp, rate_hz)
         if _warp_jerk_within(tau, d1, d2, samples, jmax) or window > 2.0 * float(tau[-1]):
             break
         window *= 2.0
@@ -102,7 +99,7 @@ def _smoothed_slowdowns(tau, d1, d2, x, jmax):
     step = float(np.median(np.diff(tau)))
     out = np.ones_like(x)
     widest = 0.0
-    for a, b in _runs(x < 1.0 - SLOW_TOL):
+    for a, b in runs(x < 1.0 - SLOW_TOL):
         window = _JERK_FIRST_WINDOW_STEPS * step
         for _ in range(_JERK_WIDENINGS + 1):
             lo = int(np.searchsorted(tau, tau[a] - window - 2.0 * step))
@@ -118,7 +115,7 @@ def _smoothed_slowdowns(tau, d1, d2, x, jmax):
     return np.minimum(out, x), widest
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """The [start, end) index ranges where ``mask`` is True."""
     edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
@@ -185,7 +182,7 @@ def _warp_jerk_within(tau, d1, d2, sampled, jmax) -> bool:
     """True when the jerk the warp itself adds, θ′ s‴ + 3 θ″ s′ s″ (s = τ(t); the path's
     own θ‴ s′³ is the trajectory's timing law, which a slowdown only lowers), stays within
     ``jmax`` at every sample (s‴ by differences at the control rate)."""
-    t, tau_t, tau_rate, tau_accel, _ = sampled
+    t, tau_t, tau_rate, tau_accel = sampled
     if len(t) < 2:
         return True
     jerk_of_warp = np.gradient(tau_accel, t)

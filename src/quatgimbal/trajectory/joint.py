@@ -24,7 +24,7 @@
    slowed only where, and as much as, a joint limit demands it (and in the ramps in and
    out of such a stretch). Those ramps switch the path acceleration at once (bang-bang),
    a jerk no servo should see: with finite ``chain.max_jerks`` the slowdown is then
-   smoothed (see :func:`_jerk_smoothed`: never faster than the time-optimal timing, so the
+   smoothed (see :mod:`._warp`: never faster than the time-optimal timing, so the
    rate limits still hold), its window widened until the jerk the warp adds
    (θ′ s‴ + 3 θ″ s′ s″ with s = τ(t)) keeps the jerk limits at every sample. The path's
    own jerk θ‴ s′³ is the trajectory's timing law (an s-curve, min-jerk), which a
@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import QuatgimbalError, ReachabilityError
-from ._warp import SLOW_TOL, Warp, jerk_limited_warp, time_optimal_x
+from ._warp import SLOW_TOL, Warp, jerk_limited_warp, runs, time_optimal_x
 from .base import Trajectory
 
 __all__ = ["JerkStep", "JointTrajectory", "SlowRegion", "TimeScaling", "joint_trajectory"]
@@ -283,8 +283,9 @@ def _plan(traj: Trajectory, chain, rate_hz: float, near, margin: float, plan_rat
     else:
         d1 = d2 = np.zeros_like(angles)
     x = time_optimal_x(tau, d1, d2, vmax * margin, amax * margin)
-    jmax = np.asarray(getattr(chain, "max_jerks", np.full(len(vmax), math.inf)), dtype=float)
-    warp, t, tau_t, tau_rate, tau_accel, guide = jerk_limited_warp(tau, angles, d1, d2, x, jmax * margin, rate_hz)
+    jmax = np.asarray(chain.max_jerks, dtype=float)
+    warp, t, tau_t, tau_rate, tau_accel = jerk_limited_warp(tau, d1, d2, x, jmax * margin, rate_hz)
+    guide = np.stack([np.interp(tau_t, tau, angles[:, j]) for j in range(angles.shape[1])], axis=1)
     q_target = traj.at(tau_t)[0]
     out_angles = _solve(chain, q_target, guide, tau_t)
     p = np.stack([np.interp(tau_t, tau, d1[:, j]) for j in range(d1.shape[1])], axis=1)
@@ -390,8 +391,7 @@ def _report(original: float, warp: Warp, d1, d2, vmax, amax, names, margin: floa
     slow = warp.speed < 1.0 - SLOW_TOL
     regions = []
     if slow.any():
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], slow.astype(np.int8), [0]))))
-        for a, b in zip(edges[::2], edges[1::2]):
+        for a, b in runs(slow):
             seg = slice(a, b)
             k = a + int(np.argmin(warp.speed[seg]))
             x, u = warp.x[k], warp.accel[min(k, len(warp.accel) - 1)]
