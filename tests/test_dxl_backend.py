@@ -317,6 +317,20 @@ def test_close_applies_on_exit_policy():
         assert [emu.read_value(i, "Torque Enable") for i in (1, 2, 3)] == [1, 1, 1]
 
 
+def _at_rest(emu, servo_id: int):
+    """A predicate: the servo's Present Position has not changed over the last 0.1 s."""
+    import time
+
+    seen = []
+
+    def still() -> bool:
+        seen.append((time.monotonic(), emu.read_value(servo_id, "Present Position")))
+        recent = [p for t, p in seen if t >= seen[-1][0] - 0.1]
+        return seen[-1][0] - seen[0][0] >= 0.1 and len(set(recent)) == 1
+
+    return still
+
+
 def test_torque_on_again_starts_from_the_present_pose():
     cfg = dxl_config(XM430)
     with opened(cfg) as (emu, gimbal):
@@ -324,14 +338,15 @@ def test_torque_on_again_starts_from_the_present_pose():
         gimbal.torque(False)
         gimbal.read()
         assert emu.read_value(1, "Torque Enable") == 0
+        # the released shaft coasts (however long a loaded machine takes): torque on at rest,
+        # so what the goal is compared with does not depend on the machine's speed
+        assert wait_for(_at_rest(emu, 1), timeout=10.0)
         gimbal.torque(True)
         gimbal.read()
         present = emu.read_value(1, "Present Position")
         values = servo_values(emu, 1, "Torque Enable", "Goal Position")
         assert values["Torque Enable"] == 1
-        # the goal is the pose at torque-on; a shaft still coasting from the released move
-        # may have gone on a tick by the time a loaded machine reads it back
-        assert abs(values["Goal Position"] - present) <= 2
+        assert abs(values["Goal Position"] - present) <= 2  # the goal is the pose at torque-on
 
 
 def test_torque_on_refuses_a_joint_turned_outside_its_limits():
