@@ -222,7 +222,7 @@ def test_a_replay_records_the_log_time_of_each_tick(tmp_path, capsys):
     cols = read_run(out)
     tracked = cols["t"] >= 0.0
     t, source = cols["t"][tracked], cols["source_t"][tracked]
-    playing = t <= t[-1] - 0.3  # before the hold at the end
+    playing = t <= 2.0 + 1e-9  # the log's 1 s at half speed; then the end is braked and held
     # half speed: one second of the log takes two of the replay
     np.testing.assert_allclose(np.diff(source[playing]), 0.5 * np.diff(t[playing]), atol=1e-9)
     assert np.all(np.diff(source) >= 0.0)

@@ -235,6 +235,32 @@ def test_move_from_a_non_zero_pose_does_not_pass_through_zero(cfg):
     assert np.all(np.diff(yaw) >= -1e-9)  # one way, 40° -> 45°
 
 
+def test_a_trajectory_that_ends_moving_is_braked_then_held_for_the_settling_time(cfg, tmp_path):
+    """A log can end mid-motion: after its last sample the filter brakes the setpoint
+    (within the limits, an overshoot it then takes back) and the settling time starts
+    only once the setpoint holds the end, so the servos are at the end when the run
+    stops and the record's final error is the settled one."""
+    import json
+
+    from quatgimbal.control.loop import run as play
+    from quatgimbal.sim.backend import SimGimbal
+    from quatgimbal.trajectory.sampled import SampledOrientation
+
+    t = np.linspace(0.0, 1.0, 201)  # yaw 0 -> 60° at 60°/s, ending at full speed
+    path = SampledOrientation(t, quat.from_euler("ZYX", np.stack([np.radians(60.0) * t, 0 * t, 0 * t], axis=1)))
+    ticks = []
+    with SimGimbal(cfg) as gimbal:
+        result = play(path, gimbal, None, RATE, out=tmp_path / "run", config=cfg, tick_observers=[ticks.append])
+    status = [d.status for d in ticks if d.t > 1.0 - 1e-9]
+    assert status[0] == "braking" and "done" in status
+    braked = status.index("done")  # the ticks braking, then the settling time holding the end
+    assert braked > 5 and len(status) - braked == pytest.approx(0.25 * RATE, abs=1)
+    yaw = np.degrees([d.command[0] for d in ticks])
+    assert yaw.max() > 60.5 and yaw[-1] == pytest.approx(60.0, abs=1e-6)  # over the end, then back to it
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["error"]["final_deg"] < 0.1 and result.stopped_by == "end"
+
+
 # --------------------------------------------------------------------------- switching, threads
 
 

@@ -397,7 +397,8 @@ def test_replay_on_dynamixel_servos_through_the_same_loop(capsys, tmp_path):
     run, _ = check_record(tmp_path / "run", log, options)
     assert "truth_qx" not in run  # real servos: no simulator truth
     s = summary(tmp_path / "run")
-    # the servos reached the log's end (a loaded machine's late ticks make the peak error its own)
-    assert s["config"]["name"] == "dxl-3axis-xm430" and s["error"]["final_deg"] < 0.5
+    # the servos reached the log's end: the log ends moving, the setpoint is braked and held, and the
+    # final error is the settled one (a loaded machine's late ticks make the peak error their own)
+    assert s["config"]["name"] == "dxl-3axis-xm430" and s["error"]["final_deg"] < 0.2
     code, _, err = replay(capsys, log, tmp_path / "base", *options, "--mode", "base", config=cfg_path)
     assert code == 2 and "--mode base needs the simulator" in err and str(cfg_path) in err

@@ -4,7 +4,8 @@
 :class:`~quatgimbal.control.controller.Controller` in the trajectory mode. The mode plans
 the joint trajectory from the present pose, approaches its first sample within the rate,
 acceleration and jerk limits (at most ``[safety] approach_rate_dps``; never a jump), plays
-it sample by sample and holds the end for ``settle`` s; the record's ``t`` is 0 where the
+it sample by sample and holds the end for ``settle`` s (from the moment the setpoint
+holds it: a motion that ends moving is braked first); the record's ``t`` is 0 where the
 trajectory starts (the approach at negative times). However the run stops, the
 controller applies the torque policy and closes the record.
 """
@@ -51,7 +52,8 @@ def run(trajectory, gimbal, chain, rate_hz: float = 200.0, *, out: str | Path | 
     done_at = []
 
     def finished(c) -> bool:
-        if mode.done and not done_at:
+        # the settling time starts once the setpoint holds the end (after braking a motion that ends moving)
+        if mode.done and c.filter_finished and not done_at:
             done_at.append(c.elapsed)
             c.end_at = c.elapsed + settle  # a late loop skips ticks up to the end, not past it
         return bool(done_at) and c.elapsed >= done_at[0] + settle - 1e-9

@@ -44,6 +44,7 @@ class TrajectoryMode(Mode):
         self.t_start = 0.0
         self.report = None
         self._planned = None
+        self.ends_moving = False
 
     def prepare(self, controller, start) -> None:
         """Plan the joint trajectory from the joint angles ``start`` (rad): the slow part of
@@ -85,8 +86,9 @@ class TrajectoryMode(Mode):
         self.approach = controller.plan_approach(start, self.angles[0], zeros, zeros)
         # starting from rest within what one period of the limits allows: played exactly
         f = controller.filter
-        self.locked = bool(np.all(np.abs(self.rates[0]) <= 0.5 * f.amax * tick.dt)
-                           and np.all(np.abs(self.accels[0]) <= 0.5 * f.jmax * tick.dt))
+        self.locked = _at_rest(self.rates[0], self.accels[0], f, tick.dt)
+        # a motion that ends moving (a log) is braked by the filter after its last sample
+        self.ends_moving = not _at_rest(self.rates[-1], self.accels[-1], f, tick.dt)
         self.t_start = tick.elapsed
         if self.align_time:
             controller.set_time_origin(tick.elapsed + len(self.approach) * tick.dt)
@@ -114,7 +116,8 @@ class TrajectoryMode(Mode):
         self.done = i >= last
         source_t = float(self.source_times[min(i, len(self.source_times) - 1)]) if self.source_times is not None else NAN
         if i >= last:  # after the end: hold the last sample (the filter brakes a motion that ends moving)
-            braking = not tick.controller.filter_finished
+            # the first tick after the end still has the last sample's rate (the filter has not stepped yet)
+            braking = self.ends_moving if i == last else not tick.controller.filter_finished
             return Target(joints=self.angles[last], record_q=self.q[last], moving=False,
                           status="braking" if braking else "done", tracking=not braking, source_t=source_t)
         if not self.locked:  # catching up: the filter tracks sample i until sample j is within reach
@@ -133,3 +136,10 @@ class TrajectoryMode(Mode):
             out["duration_s"] = self.joint_traj.duration
             out["approach_s"] = len(self.approach) * self.dt
         return out
+
+
+def _at_rest(rates, accels, setpoint_filter, dt: float) -> bool:
+    """True when a sample's rates (rad/s) and accelerations (rad/s²) are within what one
+    period ``dt`` (s) of the filter's acceleration and jerk limits takes away."""
+    return bool(np.all(np.abs(rates) <= 0.5 * setpoint_filter.amax * dt)
+                and np.all(np.abs(accels) <= 0.5 * setpoint_filter.jmax * dt))
