@@ -129,10 +129,11 @@ class Waypoints(Trajectory):
             rhs0 = 6.0 * (d[:-1] / (h[:-1, None] ** 2) + d[1:] / (h[1:, None] ** 2))
             rhs0[0] -= 2.0 / h[0] * jac[0] @ rates[0]
             rhs0[-1] -= 2.0 / h[-1] * jac_inv[-1] @ rates[-1]
+            solve = _block_tridiagonal_solver(lower, diag, upper)
             for _ in range(_SOLVER_MAX_ITER):
                 end_rates = np.einsum("kij,kj->ki", jac_inv[:-1], rates[1:-1])  # ṙ at the end of segment k-1
                 _, nonlinear = _so3.rates(d[:-1], end_rates, np.zeros_like(end_rates))
-                new = _solve_block_tridiagonal(lower, diag, upper, rhs0 - nonlinear)
+                new = solve(rhs0 - nonlinear)
                 change = np.max(np.abs(new - rates[1:-1]) / (1.0 + np.abs(new)))
                 rates[1:-1] = new
                 if change < _SOLVER_TOL:
@@ -255,23 +256,31 @@ def _check_times(times, n: int) -> np.ndarray:
     return times
 
 
-def _solve_block_tridiagonal(lower, diag, upper, rhs):
-    """Solve the block-tridiagonal system with 3x3 blocks by block Gaussian elimination.
+def _block_tridiagonal_solver(lower, diag, upper):
+    """A solver of the block-tridiagonal system with 3x3 blocks, factored once by block
+    Gaussian elimination: ``solve(rhs)`` for every right-hand side (the spline's
+    fixed-point iteration changes only that).
 
     Row k: ``lower[k-1] x[k-1] + diag[k] I x[k] + upper[k] x[k+1] = rhs[k]`` for k = 0..m-1
     (``lower`` (m-1, 3, 3) couples row k to x[k-1], ``upper`` (m-1, 3, 3) to x[k+1]).
     """
     m = len(diag)
     eye = np.eye(3)
-    pivots = [None] * m
-    rhs = rhs.copy()
-    pivots[0] = diag[0] * eye
+    inverse_pivots = np.empty((m, 3, 3))
+    factors = np.empty((max(m - 1, 0), 3, 3))
+    inverse_pivots[0] = np.linalg.inv(diag[0] * eye)
     for k in range(1, m):
-        factor = lower[k - 1] @ np.linalg.inv(pivots[k - 1])
-        pivots[k] = diag[k] * eye - factor @ upper[k - 1]
-        rhs[k] -= factor @ rhs[k - 1]
-    x = np.empty_like(rhs)
-    x[-1] = np.linalg.solve(pivots[-1], rhs[-1])
-    for k in range(m - 2, -1, -1):
-        x[k] = np.linalg.solve(pivots[k], rhs[k] - upper[k] @ x[k + 1])
-    return x
+        factors[k - 1] = factor = lower[k - 1] @ inverse_pivots[k - 1]
+        inverse_pivots[k] = np.linalg.inv(diag[k] * eye - factor @ upper[k - 1])
+
+    def solve(rhs):
+        y = rhs.copy()
+        for k in range(1, m):
+            y[k] -= factors[k - 1] @ y[k - 1]
+        x = np.empty_like(y)
+        x[-1] = inverse_pivots[-1] @ y[-1]
+        for k in range(m - 2, -1, -1):
+            x[k] = inverse_pivots[k] @ (y[k] - upper[k] @ x[k + 1])
+        return x
+
+    return solve
