@@ -185,6 +185,30 @@ def test_bus_latency_delays_goals_in_order():
     assert servo.next_goal_time() == math.inf
 
 
+@pytest.mark.parametrize("pv, pa, time_based", [(0, 0, False), (200, 0, False), (200, 8000, False),
+                                                 (300, 100, True), (300, 0, True)])
+def test_the_same_goal_at_rest_plans_what_plan_profile_plans(pv, pa, time_based):
+    settings_ = ServoSettings(p_gain=4000, profile_velocity=pv, profile_acceleration=pa, time_based=time_based)
+    servo = ServoModel("XM430-W350", settings_, position_ticks=2048)
+    servo.set_goal(2100, 0.0)
+    t = servo.profile.t_end + 0.25
+    servo.set_goal(2100, t)  # at rest on this goal already: no planning
+    vmax, amax = profile_limits(settings_, 0.0)
+    planned = plan_profile(t, 2100.0, 0.0, 2100.0, vmax, amax)
+    got = servo.profile
+    assert (got.t0, got.segments, got.t_end, got.goal, got.kind) == \
+        (planned.t0, planned.segments, planned.t_end, planned.goal, planned.kind)
+
+
+def test_drive_target_at_rest_is_the_goal_and_any_i_term():
+    servo = ServoModel("XM430-W350", ServoSettings(p_gain=4000, i_gain=200), position_ticks=2048)
+    assert servo.drive_target(1.0) == 2048 * RAD_PER_TICK
+    servo.accumulate_error(5.0, 0.001)  # 5 ticks for one 1 ms control period: Σe = 5
+    g = servo.gains
+    expected = 2048 * RAD_PER_TICK + g.ki * 5.0 * 0.001 * RAD_PER_TICK / g.kp
+    assert servo.drive_target(1.0) == pytest.approx(expected, rel=1e-12)
+
+
 def test_drive_target_folds_feedforward_into_the_set_point():
     spec = SERVO_SPECS["XM430-W350"]
     settings_ = ServoSettings(p_gain=4000, feedforward_1st_gain=18, feedforward_2nd_gain=5,

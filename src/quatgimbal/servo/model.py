@@ -120,8 +120,12 @@ class ServoModel:
             self._apply_goal(goal, t)
 
     def _apply_goal(self, goal: int, t: float) -> None:
-        p, v, _ = self.profile.at(t)
+        profile = self.profile
         self.goal_ticks = goal
+        if t >= profile.t_end and goal == profile.goal:
+            self.profile = _stay(t, float(goal), self.settings)
+            return
+        p, v, _ = profile.at(t)
         vmax, amax = profile_limits(self.settings, goal - p)
         self.profile = plan_profile(t, p, v, float(goal), vmax, amax)
 
@@ -174,7 +178,10 @@ class ServoModel:
         pending = self._pending
         if pending and pending[0][0] <= t:
             self._update(t)
-        p, v, a = self.profile.at(t)
+        profile = self.profile
+        if t >= profile.t_end and not self._integral:
+            return profile.goal * RAD_PER_TICK  # at rest: no feedforward
+        p, v, a = profile.at(t)
         target = p * RAD_PER_TICK
         if v != 0.0 or a != 0.0:
             target += (self._ff_v * v + self._ff_a * a) * RAD_PER_TICK * self._inv_kp
@@ -256,6 +263,13 @@ class ServoModel:
     def time(self) -> float:
         """The plant's clock (s): how far :meth:`advance_to` has run."""
         return self._t
+
+
+def _stay(t: float, goal: float, settings: ServoSettings) -> Profile:
+    """The profile :func:`plan_profile` gives at ``t`` (s) for a shaft already at rest on
+    its ``goal`` (ticks): no move (a step without a profile velocity). The same goal
+    streamed again costs no planning."""
+    return Profile(t, (), t, goal, "rest" if settings.profile_velocity else "step")
 
 
 def quantize_present(angle_rad: float) -> int:
