@@ -55,6 +55,12 @@ def _xyzw_index(wxyz: slice) -> np.ndarray:
     return np.array([wxyz.start + 1, wxyz.start + 2, wxyz.start + 3, wxyz.start])
 
 
+def _indices(s: slice) -> np.ndarray:
+    """The indices of ``s`` as an array: indexing sensordata with it gives a fresh array,
+    faster than a slice's ``copy()``."""
+    return np.arange(s.start, s.stop)
+
+
 def _floats(v, n: int) -> list[float] | None:
     """``v`` as ``n`` Python floats when it is a flat list or tuple of ``n`` numbers, or a
     float64 array of shape (n,); None otherwise (the caller's numpy path decides)."""
@@ -62,7 +68,7 @@ def _floats(v, n: int) -> list[float] | None:
         return v.tolist() if v.shape == (n,) and v.dtype == np.float64 else None
     if type(v) in (list, tuple) and len(v) == n:
         try:
-            return [float(c) for c in v]
+            return list(map(float, v))
         except (TypeError, ValueError, OverflowError):
             return None
     return None
@@ -143,9 +149,9 @@ class SimGimbal(Gimbal):
         sensors = self._gm.sensors
         self._payload_xyzw = _xyzw_index(sensors["payload_quat"])
         self._payload_base_xyzw = _xyzw_index(sensors["payload_quat_in_base"])
-        self._s_payload_gyro = sensors["payload_gyro"]
+        self._payload_gyro = _indices(sensors["payload_gyro"])
         self._base_xyzw = _xyzw_index(sensors["base_quat"])
-        self._s_base_gyro, self._s_base_accel = sensors["base_gyro"], sensors["base_accel"]
+        self._base_gyro, self._base_accel = _indices(sensors["base_gyro"]), _indices(sensors["base_accel"])
 
         start = np.zeros(n) if initial_positions is None else np.asarray(initial_positions, dtype=np.float64)
         if start.shape != (n,):
@@ -157,8 +163,8 @@ class SimGimbal(Gimbal):
             d.qpos[j.qpos_adr] = q
             self._servos.append(ServoModel(j.spec, j.settings, latency=self.latency,
                                            position_ticks=round(ticks)))
-        # (servo, direction, zero offset in rad, actuator id): ctrl = dir·(target − zero)
-        self._drive = [(s, float(j.direction), j.zero_offset_ticks * RAD_PER_TICK, j.actuator_id)
+        # (servo's drive_target, direction, zero offset in rad, actuator id): ctrl = dir·(target − zero)
+        self._drive = [(s.drive_target, float(j.direction), j.zero_offset_ticks * RAD_PER_TICK, j.actuator_id)
                        for s, j in zip(self._servos, joints)]
         self._integrating = any(s.integrating for s in self._servos)
         # joints with a Stribeck term: their frictionloss follows the velocity every step
@@ -170,7 +176,7 @@ class SimGimbal(Gimbal):
         # per hinge (actuator id, kv/kp in s), and (actuator id, angle rad, rate rad/s,
         # kv/kp·rate rad): ctrl = angle + rate·(t − _base_t) + kv/kp·rate
         self._base_leads = tuple((b.actuator_id, b.kv / b.kp) for b in self._gm.base_joints)
-        self._base_targets = tuple((aid, 0.0, 0.0, 0.0) for aid, _ in self._base_leads)
+        self._base_targets = [(aid, 0.0, 0.0, 0.0) for aid, _ in self._base_leads]
 
         self._write_servo_targets(0.0)
         self._write_base_targets(0.0)
@@ -197,11 +203,21 @@ class SimGimbal(Gimbal):
         if self._closed:
             self._check_open()
         q = self._qpos[self._qadr]
+        angles, rates = q.tolist(), self._qvel[self._dadr].tolist()
         positions, velocities = [], []
-        rates = self._qvel[self._dadr].tolist()
-        for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, q.tolist(), rates):
-            positions.append((_rint(angle * to_ticks + zero) - zero) * to_rad)
-            velocities.append(_rint(rate * _PER_VELOCITY_UNIT) * VELOCITY_UNIT)
+        copysign = math.copysign
+        try:
+            # _rint inlined (it is most of read's cost): round() gives an int, ties to even;
+            # a zero takes the sign of what was rounded, as np.rint's does
+            for (zero, to_ticks, to_rad), angle, rate in zip(self._read_map, angles, rates):
+                x = angle * to_ticks + zero
+                r = round(x)
+                positions.append(((r or copysign(0.0, x)) - zero) * to_rad)
+                x = rate * _PER_VELOCITY_UNIT
+                r = round(x)
+                velocities.append((r or copysign(0.0, x)) * VELOCITY_UNIT)
+        except (ValueError, OverflowError):  # NaN or inf: no int to round to
+            positions, velocities = self._quantize_slow(angles, rates)
         return JointState(
             t=self._steps * self._dt, positions=np.array(positions), velocities=np.array(velocities),
             effort=self._actuator_force[self._aid], temperature=self._nan.copy(), status=self._status,
@@ -216,7 +232,7 @@ class SimGimbal(Gimbal):
     def payload_gyro(self) -> np.ndarray:
         """The payload's angular velocity (rad/s) in the payload frame, as a gyro on it reads."""
         self._check_open()
-        return self._sensordata[self._s_payload_gyro].copy()
+        return self._sensordata[self._payload_gyro]
 
     def command(self, positions, velocities=None) -> None:
         """New goal positions (rad, config order). Outside a joint's limits by more than
@@ -364,7 +380,8 @@ class SimGimbal(Gimbal):
 
     def wait_until(self, t: float) -> None:
         """Step the physics until ``now() >= t`` (whole physics steps)."""
-        self._check_open()
+        if self._closed:
+            self._check_open()
         target = self._step_at(t)
         recording = self._recorder is not None
         paced = self.realtime or self._viewer is not None
@@ -413,7 +430,8 @@ class SimGimbal(Gimbal):
         the nearest turn of the previous target, so a continuous motion stays continuous.
         At ±90° pitch the base hinges lock: a nonzero ``omega`` there raises SingularityError.
         """
-        self._check_open()
+        if self._closed:
+            self._check_open()
         yaw, pitch, roll = _zyx_angles(q)
         previous = self._base_angles
         yaw = previous[0] + math.remainder(yaw - previous[0], 2.0 * math.pi)
@@ -431,14 +449,13 @@ class SimGimbal(Gimbal):
         t = self._steps * self._dt
         self._base_angles = angles = (yaw, pitch, roll)
         self._base_t = t
-        self._base_targets = tuple((aid, angle, rate, lead * rate)
-                                   for (aid, lead), angle, rate in zip(self._base_leads, angles, rates))
+        self._base_targets = [(aid, angle, rate, lead * rate)
+                              for (aid, lead), angle, rate in zip(self._base_leads, angles, rates)]
         self._write_base_targets(t)
         moving = rates != _NO_RATES  # NaN counts as moving, as any(rate != 0) would
-        if moving and self._base_moving:
-            return  # the schedule stands: it already updates the set points every step
-        self._base_moving = moving
-        self._refresh_schedule()
+        if moving != self._base_moving:  # otherwise the schedule stands
+            self._base_moving = moving
+            self._refresh_schedule()
 
     def base_orientation(self) -> np.ndarray:
         """The base's orientation in the world (x, y, z, w), from its framequat sensor."""
@@ -451,7 +468,7 @@ class SimGimbal(Gimbal):
             self._check_open()
         sd = self._sensordata
         return BaseImu(t=self._steps * self._dt, q=sd[self._base_xyzw],
-                       gyro=sd[self._s_base_gyro].copy(), accel=sd[self._s_base_accel].copy())
+                       gyro=sd[self._base_gyro], accel=sd[self._base_accel])
 
     # ----------------------------------------------------------------- rendering, access
     def render_frame(self, width: int = 320, height: int = 240) -> np.ndarray:
@@ -504,6 +521,13 @@ class SimGimbal(Gimbal):
             f"[{math.degrees(lo[i]):.4f}°, {math.degrees(hi[i]):.4f}°] ({self.config.path}: "
             f"joints[{i}].limits_deg); the backend never clamps: keep commands within the limits")
 
+    def _quantize_slow(self, angles: list[float], rates: list[float]) -> tuple[list[float], list[float]]:
+        """read()'s quantization for any floats, NaN and inf included: (positions rad,
+        velocities rad/s) on the servo's tick and velocity-unit grids."""
+        positions = [(_rint(angle * to_ticks + zero) - zero) * to_rad
+                     for (zero, to_ticks, to_rad), angle in zip(self._read_map, angles)]
+        return positions, [_rint(rate * _PER_VELOCITY_UNIT) * VELOCITY_UNIT for rate in rates]
+
     def _step_at(self, t: float) -> int:
         """The first physics step index whose time is >= ``t`` (a huge index for inf)."""
         if t == math.inf:
@@ -512,8 +536,8 @@ class SimGimbal(Gimbal):
 
     def _write_servo_targets(self, t: float) -> None:
         ctrl = self._ctrl
-        for servo, sign, zero, aid in self._drive:
-            ctrl[aid] = sign * (servo.drive_target(t) - zero)
+        for drive_target, sign, zero, aid in self._drive:
+            ctrl[aid] = sign * (drive_target(t) - zero)
 
     def _write_base_targets(self, t: float) -> None:
         """The base hinges' set points at ``t`` (s): the ramp from ``_base_t``, the kv/kp
@@ -570,8 +594,8 @@ class SimGimbal(Gimbal):
                 tk = k * dt
                 if integrate:
                     self._accumulate_errors(tk)
-                for servo, sign, zero, aid in drive:
-                    ctrl[aid] = sign * (servo.drive_target(tk) - zero)
+                for drive_target, sign, zero, aid in drive:
+                    ctrl[aid] = sign * (drive_target(tk) - zero)
                 for aid, angle, rate, lead in base:  # _write_base_targets(tk), inlined
                     ctrl[aid] = angle + rate * (tk - base_t) + lead
                 if stribeck:
