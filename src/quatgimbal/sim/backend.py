@@ -218,10 +218,11 @@ class SimGimbal(Gimbal):
                 velocities.append((r or copysign(0.0, x)) * VELOCITY_UNIT)
         except (ValueError, OverflowError):  # NaN or inf: no int to round to
             positions, velocities = self._quantize_slow(angles, rates)
-        return JointState(
-            t=self._steps * self._dt, positions=np.array(positions), velocities=np.array(velocities),
-            effort=self._actuator_force[self._aid], temperature=self._nan.copy(), status=self._status,
-            truth_q=self._sensordata[self._payload_xyzw], extra={"true_positions": q})
+        # positional (keywords cost a third more): t, positions, velocities, effort,
+        # temperature, status, truth_q, extra
+        return JointState(self._steps * self._dt, np.array(positions), np.array(velocities),
+                          self._actuator_force[self._aid], self._nan.copy(), self._status,
+                          self._sensordata[self._payload_xyzw], {"true_positions": q})
 
     def payload_orientation(self, in_base: bool = False) -> np.ndarray:
         """The payload's true orientation (x, y, z, w) in the world, or relative to the
@@ -467,8 +468,8 @@ class SimGimbal(Gimbal):
         if self._closed:
             self._check_open()
         sd = self._sensordata
-        return BaseImu(t=self._steps * self._dt, q=sd[self._base_xyzw],
-                       gyro=sd[self._base_gyro], accel=sd[self._base_accel])
+        # t, q, gyro, accel (positional: keywords cost a third more)
+        return BaseImu(self._steps * self._dt, sd[self._base_xyzw], sd[self._base_gyro], sd[self._base_accel])
 
     # ----------------------------------------------------------------- rendering, access
     def render_frame(self, width: int = 320, height: int = 240) -> np.ndarray:
