@@ -72,13 +72,15 @@ class ErrorStats:
     moving_sum_sq: float = 0.0
 
     def add(self, error_deg: float, moving: bool) -> None:
+        square = error_deg * error_deg
         self.count += 1
-        self.sum_sq += error_deg * error_deg
-        self.max = max(self.max, error_deg)
+        self.sum_sq += square
+        if error_deg > self.max:  # max(self.max, error_deg), without the call
+            self.max = error_deg
         self.final = error_deg
         if moving:
             self.moving_count += 1
-            self.moving_sum_sq += error_deg * error_deg
+            self.moving_sum_sq += square
 
     def as_dict(self) -> dict:
         rms = math.sqrt(self.sum_sq / self.count) if self.count else float("nan")
@@ -105,18 +107,21 @@ class RunRecord:
         self._lock = FolderLock(self.folder)
         self.csv_path = self.folder / "run.csv"
         header = columns(self.joint_names, self.with_truth, self.with_source_t)
-        self._row = ",".join(["%s" if name in TEXT_COLUMNS else "%.10g" for name in header]) + "\n"
-        self._no_truth = [math.nan] * 4
-        # unbuffered: each write goes to the operating system at once (no flush to forget);
-        # the text encoded as a text file would be (the locale's preferred encoding)
+        # the text encoded as a text file would be (the locale's preferred encoding); a row is
+        # formatted as bytes (about twice as fast as text): its numbers are ASCII, the same
+        # bytes in any encoding a locale uses, and its text columns are encoded on their own
         self._encoding = locale.getpreferredencoding(False)
-        try:
+        row = ",".join(["%s" if name in TEXT_COLUMNS else "%.10g" for name in header]) + "\n"
+        self._row = row.encode(self._encoding)
+        self._texts: dict = {}  # a mode name -> its bytes
+        self._no_truth = (math.nan,) * 4
+        try:  # unbuffered: each write goes to the operating system at once (no flush to forget)
             self._file = self.csv_path.open("xb", buffering=0)  # never over an earlier record (see prepare_folder)
         except FileExistsError:
             self._lock.release()
             raise RecordError(f"{self.folder}: holds the record of an earlier run (run.csv); pass --force to "
                               f"replace it, or give another --out") from None
-        self._put(",".join(header) + "\n")
+        self._put((",".join(header) + "\n").encode(self._encoding))
 
     def write(self, t, target_q, cmd, meas, meas_q, error_deg, truth_q=None, moving=True, *, tracked=None,
               base_q=(0.0, 0.0, 0.0, 1.0), mode="", source_t=math.nan) -> None:
@@ -126,18 +131,25 @@ class RunRecord:
         truth = (self._no_truth if truth_q is None else floats(truth_q)) if self.with_truth else ()
         last = (source_t,) if self.with_source_t else ()
         values = (t, *floats(target_q), *floats(cmd), *floats(meas), *floats(meas_q), error_deg, *truth,
-                  *floats(base_q), mode, *last)
+                  *floats(base_q), self._text(mode), *last)
         self._put(self._row % values)
         self.ticks += 1
         if (t >= 0.0) if tracked is None else tracked:
             self.stats.add(float(error_deg), moving)
 
-    def _put(self, text: str) -> None:
-        """``text`` to the operating system now: one write call (and more only if the
+    def _text(self, value) -> bytes:
+        """A text column's value (``str(value)``) as bytes, encoded once per distinct value."""
+        data = self._texts.get(value)
+        if data is None:
+            data = self._texts[value] = str(value).encode(self._encoding)
+        return data
+
+    def _put(self, data: bytes) -> None:
+        """``data`` to the operating system now: one write call (and more only if the
         system took part of it)."""
-        data = text.encode(self._encoding)
+        write = self._file.write
         while data:
-            data = data[self._file.write(data):]
+            data = data[write(data):]
 
     def close(self, summary: dict) -> Path:
         """Close ``run.csv`` and write ``summary.json`` (``summary`` merged with the error
