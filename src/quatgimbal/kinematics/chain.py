@@ -203,6 +203,7 @@ class Chain(LimitPolicy, Rates, FastPaths):
         self._check_policy(policy)
         fast = self._fast_inverse(q, near, max_jump)
         if fast is not None:
+            fast = np.array(fast)
             return fast if policy == "error" else (fast, self._nothing_clamped())
         q = self._as_batch(q, 4, "q", nonzero=True)
         batch = q.shape[:-1]
@@ -246,6 +247,7 @@ class Chain(LimitPolicy, Rates, FastPaths):
         if self.n == 2:
             fast = self._fast_point(direction, near, max_jump)
             if fast is not None:
+                fast = np.array(fast)
                 return fast if policy == "error" else (fast, self._nothing_clamped())
         d = self._as_batch(direction, 3, "direction", nonzero=True)
         batch = d.shape[:-1]

@@ -59,12 +59,19 @@ class FastPaths:
             for b, v in zip(best, near):
                 if abs(b - v) > max_jump:
                     return None  # maybe a forced jump: the batch path decides and explains
-        return np.array(best)
+        return best
+
+    def inverse_floats(self, q, near=None, max_jump: float | None = None) -> list:
+        """inverse() of one orientation ``q`` (x, y, z, w, base frame), policy "error", as a
+        list of plain floats (rad): the same bits, without building an array (the control
+        loop's hot path)."""
+        fast = self._fast_inverse(q, near, max_jump)
+        return fast if fast is not None else self.inverse(q, near, max_jump=max_jump).tolist()
 
     def _fast_inverse(self, q, near, max_jump):
         """One quaternion (a float64 array (4,), or a tuple or list of 4 floats or numpy
-        float64 scalars, as the control loop's plain-Python math makes them); None hands
-        over to the batch path (lock, limits, anything else)."""
+        float64 scalars, as the control loop's plain-Python math makes them): the angles as
+        a list of floats; None hands over to the batch path (lock, limits, anything else)."""
         kind = type(q)
         if kind is np.ndarray:
             if q.shape != (4,) or q.dtype is not _F64:

@@ -423,6 +423,8 @@ def choose_one(cands, near, lo, hi):
                     break
             values.append(value)
             dist += (value - nr) ** 2
+            if dist >= best_dist:  # farther already than the best so far: it cannot win
+                break
         else:
             if dist < best_dist:
                 best, best_dist = values, dist
