@@ -347,16 +347,9 @@ class Controller:
     def _observe(self) -> Tick:
         """Read the joints and the attitude; start the active mode if it is new."""
         state = self.gimbal.read()
-        if self.attitude is not None:
-            base_q, base_gyro = self.attitude()
-        else:
-            base_q, base_gyro = None, None
-        setpoint = self.filter.position
-        if base_q is not None:  # in the world: (x, y, z, w) plain floats
-            camera = qmul(base_q, self.chain.forward_floats(setpoint))
-        else:
-            camera = self.chain.forward(setpoint)
-        tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, setpoint, camera, self)
+        attitude = self.attitude
+        base_q, base_gyro = (None, None) if attitude is None else attitude()
+        tick = Tick(self.elapsed, self.dt, state, base_q, base_gyro, self.filter.position, self)
         self._last_tick = tick
         mode = self.mode
         if mode is not None and not mode._started:
@@ -452,23 +445,25 @@ class Controller:
         return q_rel, (wx - gx, wy - gy, wz - gz)
 
     def solve(self, q, omega, frame: str, tick: Tick):
-        """Joint target (rad, an array) and rates (rad/s, a sequence; None without
+        """Joint target (rad, a list of floats) and rates (rad/s, a sequence; None without
         ``omega``) for the camera at ``q`` turning at ``omega``."""
         chain = self.chain
         q_rel, w_rel = self.to_base(q, omega, frame, tick)
-        q_rel = np.array(q_rel, dtype=float)  # the chain's single-pose fast path takes a float64 array
+        if type(q_rel) is not tuple:  # the chain's single-pose fast path: a tuple of floats or a float64 array
+            q_rel = np.array(q_rel, dtype=float)
         if self.limit_policy == "clamp":
             angles, report = chain.inverse(q_rel, near=tick.setpoint, policy="clamp", max_jump=MAX_JUMP)
             if report:
                 self.clamped_ticks += 1
+            angles = angles.tolist()
         else:
-            angles = chain.inverse(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
+            angles = chain.inverse_floats(q_rel, near=tick.setpoint, max_jump=MAX_JUMP)
         if w_rel is None:
             return angles, None
         w_rel = floats(w_rel)
-        rates = joint_rates3(self._axes, angles.tolist(), w_rel, JOINT_RATES_MIN_DET) if chain.n == 3 else None
+        rates = joint_rates3(self._axes, angles, w_rel, JOINT_RATES_MIN_DET) if chain.n == 3 else None
         if rates is None:  # a pan-tilt, or near gimbal lock: damped least squares
-            rates = chain.joint_rates(angles, np.asarray(w_rel, dtype=float), least_squares=True)
+            rates = chain.joint_rates(np.array(angles), np.asarray(w_rel, dtype=float), least_squares=True)
         return angles, rates
 
     def limit_in_the_way(self, q, frame: str) -> str | None:
@@ -537,14 +532,15 @@ class Controller:
         if record is None and not self.observers:
             return
         world = tick.base_q is not None
-        base_q = tick.base_q if world else _IDENTITY
+        base_q = floats(tick.base_q) if world else _IDENTITY  # plain floats once, for every use below
         target_q = self._asked_q(target, base_q, world)
         meas_q = self.chain.forward_floats(state.positions)
         if world:
             meas_q = qmul(base_q, meas_q)
         t = self.elapsed - self._origin_shift
         if record is not None:
-            record.write(t, target_q, cmd, state.positions, meas_q, self.error_of(target_q, meas_q, state.truth_q), state.truth_q,
+            truth_q = state.truth_q
+            record.write(t, target_q, cmd, state.positions, meas_q, self.error_of(target_q, meas_q, truth_q), truth_q,
                          moving=target.moving, tracked=target.tracking, base_q=base_q, mode=mode.name,
                          source_t=target.source_t)
         if self.observers:

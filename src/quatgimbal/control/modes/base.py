@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from ... import quaternion as quat
+from ..fastmath import qmul
 
 NAN = float("nan")
 
@@ -29,8 +31,8 @@ class Tick:
     joints' reading (``JointState``); ``base_q`` the base attitude (x, y, z, w, base in
     world; identity for a fixed base) and ``base_gyro`` (rad/s, base frame), or None
     where the backend knows no attitude; ``setpoint`` the filter's position (rad) = the
-    last command; ``camera_q`` the camera orientation of that setpoint in the world
-    (base frame when there is no attitude). ``controller`` gives the chain and config.
+    last command; :attr:`camera_q` the camera orientation of that setpoint.
+    ``controller`` gives the chain and config.
     """
 
     elapsed: float
@@ -39,8 +41,17 @@ class Tick:
     base_q: np.ndarray | None
     base_gyro: np.ndarray | None
     setpoint: np.ndarray
-    camera_q: np.ndarray
     controller: object = field(repr=False, default=None)
+
+    @cached_property
+    def camera_q(self):
+        """The camera orientation (x, y, z, w) of ``setpoint``: in the world (a tuple of
+        floats), or in the base frame (an array) when there is no attitude. Computed at
+        its first use (most ticks: none; a mode reads it when it starts)."""
+        chain = self.controller.chain
+        if self.base_q is None:
+            return chain.forward(self.setpoint)
+        return qmul(self.base_q, chain.forward_floats(self.setpoint))
 
 
 @dataclass
