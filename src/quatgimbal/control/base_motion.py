@@ -66,14 +66,14 @@ class ScriptedBaseMotion:
 
     def __init__(self, waveforms):
         self.waveforms = tuple(waveforms)
-        self._index = {axis: i for i, axis in enumerate(AXES)}
+        index = {axis: i for i, axis in enumerate(AXES)}
+        self._terms = tuple((index[w.axis], w.at) for w in self.waveforms)  # (angle index, waveform)
 
     def angles(self, t: float):
         """(yaw, pitch, roll) and their rates (rad, rad/s) at ``t``."""
         angles, rates = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        for w in self.waveforms:
-            a, r = w.at(t)
-            i = self._index[w.axis]
+        for i, at in self._terms:
+            a, r = at(t)
             angles[i] += a
             rates[i] += r
         return angles, rates

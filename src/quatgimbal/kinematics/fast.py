@@ -79,9 +79,11 @@ class FastPaths:
             x, y, z, w = q.tolist()
         elif (kind is tuple or kind is list) and len(q) == 4:
             x, y, z, w = q
-            if not (isinstance(x, float) and isinstance(y, float) and isinstance(z, float) and isinstance(w, float)):
-                return None
-            x, y, z, w = float(x), float(y), float(z), float(w)  # numpy float64 scalars too
+            if not (type(x) is float and type(y) is float and type(z) is float and type(w) is float):
+                if not (isinstance(x, float) and isinstance(y, float) and isinstance(z, float)
+                        and isinstance(w, float)):
+                    return None
+                x, y, z, w = float(x), float(y), float(z), float(w)  # numpy float64 scalars too
         else:
             return None
         if not (math.isfinite(x + y + z + w) and x * x + y * y + z * z + w * w > 1e-300):

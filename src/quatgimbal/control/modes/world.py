@@ -13,7 +13,7 @@ import numpy as np
 
 from ... import quaternion as quat
 from ..fastmath import qmul
-from .base import AxisFollower, Mode, Target, Tick, aim_rotation, from_zyx, wrap, zyx, zyx_omega
+from .base import AxisFollower, Mode, Target, Tick, aim_rotation, from_zyx, heading, wrap, zyx, zyx_omega
 
 ZERO3 = np.zeros(3)
 
@@ -32,11 +32,12 @@ class FollowMode(Mode):
         self.yaw = AxisFollower(self.tau_s, self.yaw_deadband)
 
     def start(self, tick: Tick, previous) -> None:
-        self.yaw.value = zyx(tick.camera_q)[0]
+        self.yaw.value = heading(tick.camera_q)
 
     def update(self, tick: Tick) -> Target:
-        yaw = self.yaw.update(zyx(tick.base_q)[0], tick.dt)
-        return Target(q=from_zyx(yaw, self.pitch, 0.0), omega=(0.0, 0.0, self.yaw.rate), frame="world")
+        follower = self.yaw
+        yaw = follower.update(heading(tick.base_q), tick.dt)
+        return Target(q=from_zyx(yaw, self.pitch, 0.0), omega=(0.0, 0.0, follower.rate), frame="world")
 
     def describe(self) -> dict:
         return {"mode": self.name, "tau_s": self.tau_s, "yaw_deadband_deg": math.degrees(self.yaw_deadband),
