@@ -130,8 +130,8 @@ class RunRecord:
         error statistics; ``base_q``, ``mode``, ``source_t``: see the module doc."""
         truth = (self._no_truth if truth_q is None else floats(truth_q)) if self.with_truth else ()
         last = (source_t,) if self.with_source_t else ()
-        values = (t, *floats(target_q), *floats(cmd), *floats(meas), *floats(meas_q), error_deg, *truth,
-                  *floats(base_q), self._text(mode), *last)
+        # (an array's elements format as its floats do; the joint readings come as arrays)
+        values = (t, *target_q, *cmd, *floats(meas), *meas_q, error_deg, *truth, *base_q, self._text(mode), *last)
         self._put(self._row % values)
         self.ticks += 1
         if (t >= 0.0) if tracked is None else tracked:

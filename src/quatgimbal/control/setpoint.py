@@ -87,6 +87,9 @@ class SetpointFilter:
         self._acap = (TARGET_RATE_MARGIN * self.amax).tolist()
         self._limits_py = (self.lo.tolist(), self.hi.tolist(), self.vmax.tolist(), self.amax.tolist(),
                            self.jmax.tolist())
+        # per joint, for the tracking law: the limits and the jerk limit's constants of _accel_bounds
+        self._track_limits = [(lo, hi, vm, am, jm, jm * self.dt, (jm * self.dt) * (jm * self.dt), 2.0 * jm)
+                              for lo, hi, vm, am, jm in zip(*self._limits_py)]
         self._speed = None  # the rate limit set by the last step (None: the joints' own)
         self.finished = False
         self.clamped = False
@@ -202,15 +205,12 @@ class SetpointFilter:
         dt2, dt3 = dt * dt / 2.0, dt * dt * dt / 6.0
         limited = False
         p1, v1, a1 = [], [], []
-        for pi, vi, ai, tpi, tvi, tai, lo, hi, vm, am, jm in zip(p, inp.current_velocity, inp.current_acceleration,
-                                                                 tp, tv, ta, *self._limits_py):
+        for pi, vi, ai, tpi, tvi, tai, (lo, hi, vm, am, jm, jd, jd2, two_j) in zip(
+                p, inp.current_velocity, inp.current_acceleration, tp, tv, ta, self._track_limits):
             j = k1 * (tpi - pi) + k2 * (tvi - vi) + k3 * (tai - ai)
-            # the accelerations from which the jerk limit can still keep the rate within ±vm
-            # (the bounds as conditionals: min() and max() of two floats cost 7x more)
-            a_hi, a_lo = _accel_room(vm - vi, jm, dt), -_accel_room(vm + vi, jm, dt)
-            a_hi = a_hi if a_hi < am else am  # min(am, a_hi)
-            a_lo = a_lo if a_lo > -am else -am  # max(-am, a_lo)
+            a_lo, a_hi = _accel_bounds(vi, vm, am, jd, jd2, two_j)
             j_lo, j_hi = (a_lo - ai) / dt, (a_hi - ai) / dt
+            # (the bounds as conditionals: min() and max() of two floats cost 7x more)
             j_lo = j_lo if j_lo > -jm else -jm  # max(-jm, j_lo)
             j_hi = j_hi if j_hi < jm else jm  # min(jm, j_hi)
             if j_lo > j_hi:  # already beyond: brake as hard as the jerk limit allows
@@ -271,14 +271,17 @@ def _inside(position, lo, hi) -> bool:
     return True
 
 
-def _accel_room(room: float, jmax: float, dt: float) -> float:
-    """The largest acceleration toward a rate limit ``room`` rad/s away from which the
-    jerk limit still brings the acceleration to zero before the limit (one period of
-    delay included); negative when already beyond it."""
-    if room < 0.0:
-        return -math.sqrt(2.0 * jmax * -room)
-    jd = jmax * dt
-    return -jd + math.sqrt(jd * jd + 2.0 * jmax * room)
+def _accel_bounds(v: float, vmax: float, amax: float, jd: float, jd2: float, two_j: float):
+    """(low, high): the accelerations (rad/s², within ±``amax``) from which the jerk limit
+    can still keep the rate ``v`` within ±``vmax`` (rad/s). The largest acceleration toward
+    a rate limit ``room`` rad/s away is ``-jd + sqrt(jd² + 2 jmax room)`` (it brings the
+    acceleration to zero before the limit, one period of delay included; ``jd = jmax dt``,
+    ``jd2 = jd²``, ``two_j = 2 jmax``), or ``-sqrt(2 jmax |room|)`` when already beyond it."""
+    room = vmax - v
+    high = -math.sqrt(two_j * -room) if room < 0.0 else -jd + math.sqrt(jd2 + two_j * room)
+    room = vmax + v
+    low = -(-math.sqrt(two_j * -room) if room < 0.0 else -jd + math.sqrt(jd2 + two_j * room))
+    return (low if low > -amax else -amax), (high if high < amax else amax)
 
 
 def _reachable_accel(v: float, a: float, amax: float, vmax: float, jmax: float) -> float:
