@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from ... import quaternion as quat
+from ..fastmath import qmul
 
 NAN = float("nan")
 
@@ -29,8 +31,8 @@ class Tick:
     joints' reading (``JointState``); ``base_q`` the base attitude (x, y, z, w, base in
     world; identity for a fixed base) and ``base_gyro`` (rad/s, base frame), or None
     where the backend knows no attitude; ``setpoint`` the filter's position (rad) = the
-    last command; ``camera_q`` the camera orientation of that setpoint in the world
-    (base frame when there is no attitude). ``controller`` gives the chain and config.
+    last command; :attr:`camera_q` the camera orientation of that setpoint.
+    ``controller`` gives the chain and config.
     """
 
     elapsed: float
@@ -39,8 +41,17 @@ class Tick:
     base_q: np.ndarray | None
     base_gyro: np.ndarray | None
     setpoint: np.ndarray
-    camera_q: np.ndarray
     controller: object = field(repr=False, default=None)
+
+    @cached_property
+    def camera_q(self):
+        """The camera orientation (x, y, z, w) of ``setpoint``: in the world (a tuple of
+        floats), or in the base frame (an array) when there is no attitude. Computed at
+        its first use (most ticks: none; a mode reads it when it starts)."""
+        chain = self.controller.chain
+        if self.base_q is None:
+            return chain.forward(self.setpoint)
+        return qmul(self.base_q, chain.forward_floats(self.setpoint))
 
 
 @dataclass
@@ -114,10 +125,20 @@ class Mode:
 def zyx(q) -> tuple[float, float, float]:
     """(yaw, pitch, roll) in rad: the ZYX Euler angles of ``q``, plain floats."""
     x, y, z, w = q.tolist() if type(q) is np.ndarray else map(float, q)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = _yaw(x, y, z, w)
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     return yaw, pitch, roll
+
+
+def heading(q) -> float:
+    """The yaw (rad) of ``q``: ``zyx(q)[0]``, without the other two angles."""
+    x, y, z, w = q.tolist() if type(q) is np.ndarray else map(float, q)
+    return _yaw(x, y, z, w)
+
+
+def _yaw(x: float, y: float, z: float, w: float) -> float:
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def from_zyx(yaw: float, pitch: float, roll: float) -> tuple:
