@@ -87,7 +87,9 @@ def open_stream(*, file: str | Path | None = None, spawn: bool = False, serve: b
     elif spawn:
         rr.spawn(executable_path=_viewer_executable(), recording=rec)
     else:
-        uri = rec.serve_grpc()
+        # rerun-sdk 0.47 renamed serve_grpc (0.46) to serve_relay
+        serve = getattr(rec, "serve_relay", None) or rec.serve_grpc
+        uri = serve()
     return rec, uri
 
 
