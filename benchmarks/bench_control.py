@@ -130,6 +130,13 @@ class Stages:
 
         record.RunRecord.write = write
 
+    @staticmethod
+    def unwrap():
+        """RunRecord.write untimed again."""
+        from quatgimbal.control import record
+
+        record.RunRecord.write = record.RunRecord._bench_write
+
 
 def bench_simulator() -> str:
     from quatgimbal.config import load_trajectory
@@ -157,7 +164,9 @@ def bench_simulator() -> str:
                      statistics.median(w for w, _, _ in playback), statistics.median(c for _, c, _ in playback)))
         stages = Stages()
         timed_wall, _ = follow_run(cfg, tmp / "s", sines(), stages)
+        stages.unwrap()  # the floors below write records of their own
         physics_us, physics_record_us = floor_per_tick(cfg, tmp / "floor")
+        gimbal_us = gimbal_floor_per_tick(cfg, tmp / "gimbal-floor")
     ticks = int(SECONDS * RATE) + 1
     lines = [f"Machine: {machine()}, load average {load:.1f} at the start (a shared machine: the wall-clock "
              f"figures fall with the load; the CPU time of the process is what the loop itself costs). "
@@ -185,7 +194,10 @@ def bench_simulator() -> str:
               f"| physics + the record's write of one full row (format + flush) | {physics_record_us:.1f} | "
               f"{1e6 / (RATE * physics_record_us):.0f}× |",
               f"| left for read, base IMU, mode, IK, setpoint filter and command at 60× | "
-              f"{budget - physics_record_us:.1f} | |"]
+              f"{budget - physics_record_us:.1f} | |",
+              f"| the simulated gimbal alone + the record (a follow run's commands and base motion replayed: "
+              f"base motion, 2 physics steps with the servos' firmware model, read, base IMU, command, row) | "
+              f"{gimbal_us:.1f} | {1e6 / (RATE * gimbal_us):.0f}× |"]
     _, sim_s, wall, cpu = rows[0]
     met = "met" if sim_s / wall >= 60 else "not met"
     lines += ["", f"Goal: follow mode at 500 Hz with the record >= 60x real time: {met} here ({sim_s / wall:.1f}x wall, "
@@ -197,14 +209,20 @@ def floor_per_tick(cfg, folder: Path) -> tuple[float, float]:
     """µs per tick that no controller can go below, best of 5 runs of SECONDS at RATE:
     MuJoCo's physics alone (the SimGimbal's own model and data, 2 steps per tick in one
     call, nothing else), and that plus the record's own ``write`` of a full row (one
-    CSV line formatted and flushed)."""
+    CSV line of numbers with all their digits, formatted and flushed)."""
     import mujoco
 
     from quatgimbal.control.record import RunRecord
     from quatgimbal.sim.backend import SimGimbal
 
+    import numpy as np
+
     ticks = int(SECONDS * RATE)
-    q, cmd = (0.0, 0.0, 0.0, 1.0), [0.1, 0.2, 0.3]
+    # rows of a real run's kind: numbers with all their digits (0.1 formats faster than 0.1234567891)
+    rng = np.random.default_rng(0)
+    rows = [(tuple(q), c, m, tuple(q), e) for q, c, m, e in
+            zip(rng.normal(size=(64, 4)).tolist(), rng.normal(size=(64, 3)).tolist(), rng.normal(size=(64, 3)),
+                rng.uniform(0.0, 0.5, 64).tolist())]
     with SimGimbal(cfg) as gimbal:
         m, d = gimbal.model, gimbal.data
         steps = int(round(1.0 / (RATE * m.opt.timestep)))
@@ -217,7 +235,8 @@ def floor_per_tick(cfg, folder: Path) -> tuple[float, float]:
             record = RunRecord(fresh(folder), tuple(cfg.joint_names), with_truth=True)
             for k in range(ticks):
                 mujoco.mj_step(m, d, steps)
-                record.write(k / RATE, q, cmd, cmd, q, 0.01, q, base_q=q, mode="follow")
+                q, cmd, meas, meas_q, error = rows[k % 64]
+                record.write(k / RATE, q, cmd, meas, meas_q, error, q, base_q=q, mode="follow")
             record.close({})
 
         best = []
@@ -229,6 +248,44 @@ def floor_per_tick(cfg, folder: Path) -> tuple[float, float]:
                 walls.append(time.perf_counter() - t0)
             best.append(min(walls) / ticks * 1e6)
     return best[0], best[1]
+
+
+def gimbal_floor_per_tick(cfg, folder: Path) -> float:
+    """µs per tick of the simulated gimbal alone with the record, best of 5 runs: the calls a
+    follow tick makes of ``SimGimbal`` (base motion, wait_until, read, base IMU, command)
+    with the commands and base motion of a real follow run replayed from lists, and the
+    record's row: all a tick costs that is not the controller's own work."""
+    from quatgimbal.control.record import RunRecord
+    from quatgimbal.sim.backend import SimGimbal
+
+    from quatgimbal.control.controller import Controller
+    from quatgimbal.control.modes import FollowMode
+
+    ticks_seen = []
+    motion = sines()
+    with SimGimbal(cfg) as gimbal:
+        Controller(gimbal, cfg, RATE, base_motion=motion, mode=FollowMode(tau_s=1.0),
+                   observers=[ticks_seen.append]).run_for(SECONDS)
+    error = 0.0123456789  # a number with all its digits, as a real error is
+    plan = [(d.elapsed, motion.at(d.elapsed), d.command.tolist(), d.command_rates.tolist(), tuple(d.target_q.tolist()),
+             error) for d in ticks_seen]
+    walls = []
+    for _ in range(5):
+        with SimGimbal(cfg) as gimbal:
+            record = RunRecord(fresh(folder), tuple(cfg.joint_names), with_truth=True)
+            gimbal.torque(True)
+            t0 = time.perf_counter()
+            for elapsed, (q_base, w_base), cmd, rates, target_q, error in plan:
+                gimbal.set_base_orientation(q_base, w_base)
+                gimbal.wait_until(elapsed)
+                state = gimbal.read()
+                imu = gimbal.base_imu()
+                gimbal.command(cmd, rates)
+                record.write(elapsed, target_q, cmd, state.positions, target_q, error, state.truth_q, base_q=imu.q,
+                             mode="follow")
+            walls.append(time.perf_counter() - t0)
+            record.close({})
+    return min(walls) / len(plan) * 1e6
 
 
 def bench_bus() -> str:

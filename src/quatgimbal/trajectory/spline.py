@@ -259,28 +259,75 @@ def _check_times(times, n: int) -> np.ndarray:
 def _block_tridiagonal_solver(lower, diag, upper):
     """A solver of the block-tridiagonal system with 3x3 blocks, factored once by block
     Gaussian elimination: ``solve(rhs)`` for every right-hand side (the spline's
-    fixed-point iteration changes only that).
+    fixed-point iteration changes only that). Plain-Python floats: the blocks are too
+    small for numpy's per-call cost, and the elimination is sequential.
 
     Row k: ``lower[k-1] x[k-1] + diag[k] I x[k] + upper[k] x[k+1] = rhs[k]`` for k = 0..m-1
     (``lower`` (m-1, 3, 3) couples row k to x[k-1], ``upper`` (m-1, 3, 3) to x[k+1]).
     """
     m = len(diag)
-    eye = np.eye(3)
-    inverse_pivots = np.empty((m, 3, 3))
-    factors = np.empty((max(m - 1, 0), 3, 3))
-    inverse_pivots[0] = np.linalg.inv(diag[0] * eye)
+    lows, ups = _flat3x3(lower), _flat3x3(upper)
+    inverse_pivots = [_inv3(_diag3(diag[0]))]
+    factors = []
     for k in range(1, m):
-        factors[k - 1] = factor = lower[k - 1] @ inverse_pivots[k - 1]
-        inverse_pivots[k] = np.linalg.inv(diag[k] * eye - factor @ upper[k - 1])
+        factor = _mul3(lows[k - 1], inverse_pivots[k - 1])
+        factors.append(factor)
+        fu = _mul3(factor, ups[k - 1])
+        d = diag[k]
+        inverse_pivots.append(_inv3((d - fu[0], -fu[1], -fu[2], -fu[3], d - fu[4], -fu[5], -fu[6], -fu[7], d - fu[8])))
 
     def solve(rhs):
-        y = rhs.copy()
-        for k in range(1, m):
-            y[k] -= factors[k - 1] @ y[k - 1]
-        x = np.empty_like(y)
-        x[-1] = inverse_pivots[-1] @ y[-1]
-        for k in range(m - 2, -1, -1):
-            x[k] = inverse_pivots[k] @ (y[k] - upper[k] @ x[k + 1])
-        return x
+        y = rhs.tolist()
+        px, py, pz = y[0]
+        for k in range(1, m):  # forward: y[k] -= factor @ y[k-1] (written out: the hot loop)
+            f0, f1, f2, f3, f4, f5, f6, f7, f8 = factors[k - 1]
+            x, yy, z = y[k]
+            px, py, pz = (x - (f0 * px + f1 * py + f2 * pz), yy - (f3 * px + f4 * py + f5 * pz),
+                          z - (f6 * px + f7 * py + f8 * pz))
+            y[k] = (px, py, pz)
+        out = [None] * m
+        out[-1] = nx = _apply3(inverse_pivots[-1], y[-1])
+        for k in range(m - 2, -1, -1):  # back: x[k] = pivot⁻¹ (y[k] - upper @ x[k+1])
+            u0, u1, u2, u3, u4, u5, u6, u7, u8 = ups[k]
+            a, b, c = nx
+            x, yy, z = y[k]
+            out[k] = nx = _apply3(inverse_pivots[k], (x - (u0 * a + u1 * b + u2 * c), yy - (u3 * a + u4 * b + u5 * c),
+                                                      z - (u6 * a + u7 * b + u8 * c)))
+        return np.array(out, dtype=float).reshape(rhs.shape)
 
     return solve
+
+
+def _flat3x3(blocks) -> list:
+    """(n, 3, 3) blocks as n row-major 9-tuples of floats."""
+    return [tuple(b) for b in np.asarray(blocks, float).reshape(-1, 9).tolist()]
+
+
+def _diag3(d: float) -> tuple:
+    return (d, 0.0, 0.0, 0.0, d, 0.0, 0.0, 0.0, d)
+
+
+def _mul3(a, b) -> tuple:
+    """The product of two row-major 3x3 matrices (9-tuples)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
+    return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
+            a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8,
+            a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8)
+
+
+def _inv3(a) -> tuple:
+    """The inverse of a row-major 3x3 matrix (its adjugate over its determinant; the
+    spline's pivots are diagonally dominant, far from singular)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+    c0, c3, c6 = a4 * a8 - a5 * a7, a5 * a6 - a3 * a8, a3 * a7 - a4 * a6
+    r = 1.0 / (a0 * c0 + a1 * c3 + a2 * c6)
+    return (c0 * r, (a2 * a7 - a1 * a8) * r, (a1 * a5 - a2 * a4) * r,
+            c3 * r, (a0 * a8 - a2 * a6) * r, (a2 * a3 - a0 * a5) * r,
+            c6 * r, (a1 * a6 - a0 * a7) * r, (a0 * a4 - a1 * a3) * r)
+
+
+def _apply3(a, v) -> tuple:
+    """A row-major 3x3 matrix (9-tuple) times a 3-vector."""
+    x, y, z = v
+    return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, a[6] * x + a[7] * y + a[8] * z)
