@@ -223,20 +223,43 @@ def time_optimal_x(tau, d1, d2, vmax, amax) -> np.ndarray:
     mv = np.minimum.reduce([np.ones(n_pts), x_rate, x_accel]).tolist()
     ds_py, bounds = ds.tolist(), [[(wi, ci) for wi, ci in zip(wr, cr) if wi != math.inf]
                                   for wr, cr in zip(w.tolist(), c.tolist())]
-    # backward: the largest x_k that can still brake to x_{k+1}: x + 2Δτ·max(−w − c x) <= B
+    bound = _backward_pass(mv, ds_py, bounds)
+    return np.array(_forward_pass(bound, ds_py, bounds))
+
+
+def _backward_pass(mv: list, ds: list, bounds: list) -> list:
+    """The largest x_k that can still brake to x_{k+1} (every bound (w, c) of interval k:
+    x + 2Δτ·max(−w − c x) <= x_{k+1}), from the end; ``mv`` the pointwise bounds."""
     bound = mv[:]
-    for k in range(n_pts - 2, -1, -1):
-        b_next, h = bound[k + 1], ds_py[k]
+    b_next = bound[-1]
+    for k in range(len(mv) - 2, -1, -1):
+        two_h = 2.0 * ds[k]
         best = mv[k]
         for wi, ci in bounds[k]:
-            factor = 1.0 - 2.0 * h * ci
+            factor = 1.0 - two_h * ci
             if factor > 0.0:
-                best = min(best, (b_next + 2.0 * h * wi) / factor)
-        bound[k] = max(best, 0.0)
-    # forward: accelerate as much as every bound and the backward bound allow
-    x = [bound[0]]
-    for k in range(n_pts - 1):
-        xk, h = x[-1], ds_py[k]
-        u_max = min((wi - ci * xk for wi, ci in bounds[k]), default=math.inf)
-        x.append(max(0.0, min(bound[k + 1], xk + 2.0 * h * u_max)))
-    return np.array(x)
+                candidate = (b_next + two_h * wi) / factor
+                if candidate < best:
+                    best = candidate
+        bound[k] = b_next = best if best > 0.0 else 0.0
+    return bound
+
+
+def _forward_pass(bound: list, ds: list, bounds: list) -> list:
+    """x on the grid from the start: accelerate as much as every bound of the interval
+    (u <= w − c x) and the backward bound allow."""
+    xk = bound[0]
+    x = [xk]
+    for k in range(len(bound) - 1):
+        u_max = math.inf
+        for wi, ci in bounds[k]:
+            u = wi - ci * xk
+            if u < u_max:
+                u_max = u
+        reach = xk + 2.0 * ds[k] * u_max
+        limit = bound[k + 1]
+        xk = reach if reach < limit else limit
+        if xk < 0.0:
+            xk = 0.0
+        x.append(xk)
+    return x
