@@ -21,7 +21,8 @@ from quatgimbal import quaternion as quat
 from quatgimbal.cli import main
 from quatgimbal.logs import read_log, to_gimbal_base
 from quatgimbal.cli.plot import read_run
-from quatgimbal.control.stabilize import attenuation_db, deviation_deg, heading
+from quatgimbal.control.fastmath import heading
+from quatgimbal.control.stabilize import attenuation_db, deviation_deg
 
 ROOT = Path(__file__).resolve().parents[1]
 LOGS = ROOT.parent / "shared" / "data" / "logs"

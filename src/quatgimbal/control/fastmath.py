@@ -1,17 +1,14 @@
 """Plain-Python single-pose math for the control loop's hot path (a 500 Hz tick has tens of
-microseconds; numpy's per-call overhead on 4-element arrays is most of that).
-
-Quaternions are tuples (x, y, z, w), scalar last, Hamilton product, as everywhere in the
-project; results agree with :mod:`quatgimbal.quaternion` to rounding (tested). Inputs may
-also be float64 arrays (a sensor's reading): they are read as plain floats first, since
-arithmetic on numpy scalars costs about ten times more (the results are the same bits).
+microseconds; numpy's per-call overhead on 4-element arrays is most of that): the core's
+plain-float quaternions (``qmul``, ``qconj``, ``qrot``, ``heading``; see
+:mod:`quatgimbal.quaternion._plain`), sequences as floats, and the 3-axis joint rates.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
+from ..quaternion._plain import heading, qconj, qmul, qrot  # noqa: F401 (the loop's names for them)
 
 
 def floats(v):
@@ -21,28 +18,6 @@ def floats(v):
     if kind is tuple or kind is list:
         return v
     return v.tolist() if hasattr(v, "tolist") else list(v)
-
-
-def qmul(p, q) -> tuple:
-    """p ⊗ q."""
-    px, py, pz, pw = p.tolist() if type(p) is np.ndarray else p
-    qx, qy, qz, qw = q.tolist() if type(q) is np.ndarray else q
-    return (pw * qx + px * qw + py * qz - pz * qy, pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw, pw * qw - px * qx - py * qy - pz * qz)
-
-
-def qconj(q) -> tuple:
-    """The conjugate of ``q`` (the inverse of a unit quaternion)."""
-    x, y, z, w = q.tolist() if type(q) is np.ndarray else q
-    return (-x, -y, -z, w)
-
-
-def qrot(q, v) -> tuple:
-    """``v`` (3,) turned by unit ``q``."""
-    x, y, z, w = q.tolist() if type(q) is np.ndarray else q
-    vx, vy, vz = v.tolist() if type(v) is np.ndarray else v
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
 def joint_rates3(axes, angles, omega, min_det: float):

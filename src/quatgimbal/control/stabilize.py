@@ -41,6 +41,7 @@ import numpy as np
 
 from .. import quaternion as quat
 from ..errors import ConfigError, ReachabilityError
+from .fastmath import qrot
 from .modes.base import Mode, Target
 
 #: s: time constant of the heading follow in ``level`` mode (the follow mode's tau_s)
@@ -48,21 +49,6 @@ HEADING_TAU = 0.3
 #: s: shortest smooth move of the base from rest to the log's first attitude
 MIN_APPROACH = 0.5
 STABILIZE_MODES = ("level", "lock")
-
-
-def heading(q) -> float:
-    """Heading (rad) of the body x axis of ``q`` (x, y, z, w) about the world's z, from x,
-    counterclockwise."""
-    x, y, z, w = (float(c) for c in q)
-    return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _axis(q, v) -> tuple[float, float, float]:
-    """``rotate(q, v)`` in plain floats."""
-    x, y, z, w = (float(c) for c in q)
-    vx, vy, vz = v
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx
 
 
 def _angle(a, b) -> float:
@@ -81,13 +67,13 @@ def deviation_deg(q_camera, q_desired, stabilize: str, forward=None) -> float:
     forward axes, for ``lock`` the angle between them.
     """
     if forward is not None:
-        a, b = _axis(q_camera, forward), _axis(q_desired, forward)
+        a, b = qrot(q_camera, forward), qrot(q_desired, forward)
         if stabilize == "level":
             return abs(math.degrees(math.asin(max(-1.0, min(1.0, a[2])))
                                     - math.asin(max(-1.0, min(1.0, b[2])))))
         return _angle(a, b)
     if stabilize == "level":
-        return _angle(_axis(q_camera, (0.0, 0.0, 1.0)), _axis(q_desired, (0.0, 0.0, 1.0)))
+        return _angle(qrot(q_camera, (0.0, 0.0, 1.0)), qrot(q_desired, (0.0, 0.0, 1.0)))
     return math.degrees(float(quat.angle_between(q_camera, q_desired)))
 
 

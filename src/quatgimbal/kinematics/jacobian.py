@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from .. import quaternion as Q
+from ..quaternion._plain import qrot
 from ..errors import SingularityError
 
 class Rates:
@@ -105,8 +106,8 @@ class Rates:
         a1, a2 = self._axes_py
         h = 0.5 * thetas[0]
         sh = math.sin(h)
-        c2 = _rotate((a1[0] * sh, a1[1] * sh, a1[2] * sh, math.cos(h)), a2)  # joint 2's axis in the base
-        d = _rotate(self._forward_single(thetas), self._forward_axis_py)
+        c2 = qrot((a1[0] * sh, a1[1] * sh, a1[2] * sh, math.cos(h)), a2)  # joint 2's axis in the base
+        d = qrot(self._forward_single(thetas), self._forward_axis_py)
         p1, p2 = _minus_along(a1, d), _minus_along(c2, d)
         g11, g12, g22 = _dot(p1, p1), _dot(p1, p2), _dot(p2, p2)
         if not 0.5 * (g11 + g22 - math.hypot(g11 - g22, 2.0 * g12)) >= min_eigenvalue:
@@ -114,14 +115,6 @@ class Rates:
         b1, b2 = _dot(p1, omega), _dot(p2, omega)
         det = g11 * g22 - g12 * g12
         return np.array(((g22 * b1 - g12 * b2) / det, (g11 * b2 - g12 * b1) / det))
-
-
-def _rotate(q, v) -> tuple:
-    """``v`` (3,) turned by the unit quaternion ``q`` (x, y, z, w), plain floats."""
-    x, y, z, w = q
-    vx, vy, vz = v
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx)
 
 
 def _dot(u, v) -> float:

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from .. import quaternion as Q
+from ..quaternion._plain import heading  # noqa: F401 (the ZYX yaw of an orientation in the z-up world)
 
 
 def from_mavlink_q(wxyz) -> np.ndarray:
@@ -45,12 +46,6 @@ def to_mavlink_rates(xyz) -> list[float]:
     """quatgimbal angular rates (rad/s, FLU/NWU axes) → MAVLink's (FRD/NED axes)."""
     x, y, z = (float(c) for c in xyz)
     return [x, -y, -z]
-
-
-def heading(q_world_base) -> float:
-    """The ZYX yaw (rad, positive left) of an orientation given in the z-up world."""
-    x, y, z, w = (float(c) for c in q_world_base)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def heading_rotation(yaw: float) -> np.ndarray:

@@ -120,12 +120,8 @@ class ServoModel:
             self._apply_goal(goal, t)
 
     def _apply_goal(self, goal: int, t: float) -> None:
-        profile = self.profile
+        p, v, _ = self.profile.at(t)
         self.goal_ticks = goal
-        if t >= profile.t_end and goal == profile.goal:
-            self.profile = _stay(t, float(goal), self.settings)
-            return
-        p, v, _ = profile.at(t)
         vmax, amax = profile_limits(self.settings, goal - p)
         self.profile = plan_profile(t, p, v, float(goal), vmax, amax)
 
@@ -263,13 +259,6 @@ class ServoModel:
     def time(self) -> float:
         """The plant's clock (s): how far :meth:`advance_to` has run."""
         return self._t
-
-
-def _stay(t: float, goal: float, settings: ServoSettings) -> Profile:
-    """The profile :func:`plan_profile` gives at ``t`` (s) for a shaft already at rest on
-    its ``goal`` (ticks): no move (a step without a profile velocity). The same goal
-    streamed again costs no planning."""
-    return Profile(t, (), t, goal, "rest" if settings.profile_velocity else "step")
 
 
 def quantize_present(angle_rad: float) -> int:

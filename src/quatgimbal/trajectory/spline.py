@@ -278,29 +278,20 @@ def _block_tridiagonal_solver(lower, diag, upper):
 
     def solve(rhs):
         y = rhs.tolist()
-        px, py, pz = y[0]
-        for k in range(1, m):  # forward: y[k] -= factor @ y[k-1] (written out: the hot loop)
-            f0, f1, f2, f3, f4, f5, f6, f7, f8 = factors[k - 1]
-            x, yy, z = y[k]
-            px, py, pz = (x - (f0 * px + f1 * py + f2 * pz), yy - (f3 * px + f4 * py + f5 * pz),
-                          z - (f6 * px + f7 * py + f8 * pz))
-            y[k] = (px, py, pz)
-        out = [None] * m
-        out[-1] = nx = _apply3(inverse_pivots[-1], y[-1])
+        for k in range(1, m):  # forward: y[k] -= factor @ y[k-1]
+            y[k] = _sub3(y[k], _apply3(factors[k - 1], y[k - 1]))
+        x = [None] * m
+        x[-1] = _apply3(inverse_pivots[-1], y[-1])
         for k in range(m - 2, -1, -1):  # back: x[k] = pivot⁻¹ (y[k] - upper @ x[k+1])
-            u0, u1, u2, u3, u4, u5, u6, u7, u8 = ups[k]
-            a, b, c = nx
-            x, yy, z = y[k]
-            out[k] = nx = _apply3(inverse_pivots[k], (x - (u0 * a + u1 * b + u2 * c), yy - (u3 * a + u4 * b + u5 * c),
-                                                      z - (u6 * a + u7 * b + u8 * c)))
-        return np.array(out, dtype=float).reshape(rhs.shape)
+            x[k] = _apply3(inverse_pivots[k], _sub3(y[k], _apply3(ups[k], x[k + 1])))
+        return np.array(x, dtype=float).reshape(rhs.shape)
 
     return solve
 
 
 def _flat3x3(blocks) -> list:
-    """(n, 3, 3) blocks as n row-major 9-tuples of floats."""
-    return [tuple(b) for b in np.asarray(blocks, float).reshape(-1, 9).tolist()]
+    """(n, 3, 3) blocks as n row-major lists of 9 floats."""
+    return np.asarray(blocks, float).reshape(-1, 9).tolist()
 
 
 def _diag3(d: float) -> tuple:
@@ -308,7 +299,7 @@ def _diag3(d: float) -> tuple:
 
 
 def _mul3(a, b) -> tuple:
-    """The product of two row-major 3x3 matrices (9-tuples)."""
+    """The product of two row-major 3x3 matrices (9 floats each)."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
     b0, b1, b2, b3, b4, b5, b6, b7, b8 = b
     return (a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8,
@@ -328,6 +319,10 @@ def _inv3(a) -> tuple:
 
 
 def _apply3(a, v) -> tuple:
-    """A row-major 3x3 matrix (9-tuple) times a 3-vector."""
+    """A row-major 3x3 matrix (9 floats) times a 3-vector."""
     x, y, z = v
     return (a[0] * x + a[1] * y + a[2] * z, a[3] * x + a[4] * y + a[5] * z, a[6] * x + a[7] * y + a[8] * z)
+
+
+def _sub3(u, v) -> tuple:
+    return (u[0] - v[0], u[1] - v[1], u[2] - v[2])

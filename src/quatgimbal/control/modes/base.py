@@ -18,7 +18,7 @@ from functools import cached_property
 import numpy as np
 
 from ... import quaternion as quat
-from ..fastmath import qmul
+from ..fastmath import heading, qmul
 
 NAN = float("nan")
 
@@ -125,20 +125,10 @@ class Mode:
 def zyx(q) -> tuple[float, float, float]:
     """(yaw, pitch, roll) in rad: the ZYX Euler angles of ``q``, plain floats."""
     x, y, z, w = q.tolist() if type(q) is np.ndarray else map(float, q)
-    yaw = _yaw(x, y, z, w)
+    yaw = heading((x, y, z, w))
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     return yaw, pitch, roll
-
-
-def heading(q) -> float:
-    """The yaw (rad) of ``q``: ``zyx(q)[0]``, without the other two angles."""
-    x, y, z, w = q.tolist() if type(q) is np.ndarray else map(float, q)
-    return _yaw(x, y, z, w)
-
-
-def _yaw(x: float, y: float, z: float, w: float) -> float:
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def from_zyx(yaw: float, pitch: float, roll: float) -> tuple:

@@ -12,8 +12,8 @@ import math
 import numpy as np
 
 from ... import quaternion as quat
-from ..fastmath import qmul
-from .base import AxisFollower, Mode, Target, Tick, aim_rotation, from_zyx, heading, wrap, zyx, zyx_omega
+from ..fastmath import heading, qmul
+from .base import AxisFollower, Mode, Target, Tick, aim_rotation, from_zyx, wrap, zyx, zyx_omega
 
 ZERO3 = np.zeros(3)
 
